@@ -23,6 +23,7 @@ from sumo_bireach.planners.lane_visibility import PathVisibility, path_visibilit
 from sumo_bireach.planners.occluded_particles import (
     OccludedParticlesPlanner,
     count_overlaps,
+    near_table,
     overlap_tables,
     sample_phantoms,
 )
@@ -133,10 +134,14 @@ def test_count_overlaps_matches_a_direct_count(rm, cfg):
     rng = np.random.default_rng(2)
     n, m, k = 300, 16, 200
     tau = rng.uniform(0.0, 1.5, n)[:, None] * np.linspace(0.0, 1.0, m)[None, :]
-    s_e = rng.uniform(95.0, 108.0, n)[:, None] + 3.0 * tau
+    # some particles start far from the zone: the prefilter must drop only those that never
+    # reach it
+    s_e = rng.uniform(70.0, 125.0, n)[:, None] + 3.0 * tau
     s_o = rng.uniform(80.0, 112.0, k)
     v_o = rng.uniform(4.0, 12.0, k)
-    got = count_overlaps(tab, s_e, tau, s_o, v_o, chunk=5000)  # small chunks on purpose
+    near = near_table(tab, s_e, tau)
+    assert 0 < len(near.inside) < n
+    got = count_overlaps(near, s_o, v_o, chunk=5000)  # small chunks on purpose
     lo, hi = tab.lookup(s_e)
     pos = s_o[None, None, :] + v_o[None, None, :] * tau[:, :, None]
     direct = ((pos >= lo[..., None]) & (pos <= hi[..., None])).any(axis=1).sum(axis=1)

@@ -66,7 +66,7 @@ class OverlapTable:
         kc = np.clip(k, 0, len(self.lo) - 1)
         return np.where(inside, self.lo[kc], np.inf), np.where(inside, self.hi[kc], -np.inf)
 
-    @property
+    @functools.cached_property
     def ego_extent(self) -> tuple[float, float]:
         """First and last ego centre position (m) of any overlap; (inf, -inf) if there is none."""
         k = np.flatnonzero(self.lo <= self.hi)
@@ -143,26 +143,53 @@ def sample_phantoms(rng: np.random.Generator, pv: PathVisibility, per_m: float, 
     return s, v
 
 
-def count_overlaps(table: OverlapTable, s_e: np.ndarray, tau: np.ndarray, s_o: np.ndarray,
-                   v_o: np.ndarray, chunk: int = 1 << 21) -> np.ndarray:
-    """Per ego particle, how many constant-speed others on the table's path ever overlap it.
+@dataclass(frozen=True)
+class NearTable:
+    """The ego particles whose trajectories come within one table's ego extent, with their
+    overlap intervals: the part of ``count_overlaps`` that does not depend on the others, done
+    once per table and plan."""
+
+    table: OverlapTable
+    inside: np.ndarray  # (n,) indices of those particles
+    lo: np.ndarray  # (n, M) m
+    hi: np.ndarray  # (n, M) m
+    tau: np.ndarray  # (n, M) s
+    n_particles: int
+
+
+def near_table(table: OverlapTable, s_e: np.ndarray, tau: np.ndarray) -> NearTable:
+    """Look up, for the particles that reach the table's ego extent, their overlap intervals.
 
     Args:
         table: the zone's overlap table.
-        s_e: ego centre positions (N, M) of each particle at its sample times.
+        s_e: ego centre positions (N, M) of each particle at its sample times, nondecreasing
+            along each row (speeds are never negative).
         tau: the sample times (N, M), s.
+    """
+    e_lo, e_hi = table.ego_extent
+    # a lookup is finite only for ego centres in [e_lo, e_hi); other particles never overlap
+    cand = np.flatnonzero((s_e[:, -1] >= e_lo) & (s_e[:, 0] < e_hi))
+    lo, hi = table.lookup(s_e[cand])
+    reach = np.any(lo <= hi, axis=1)
+    return NearTable(table, cand[reach], lo[reach], hi[reach], tau[cand[reach]], len(s_e))
+
+
+def count_overlaps(near: NearTable, s_o: np.ndarray, v_o: np.ndarray, chunk: int = 1 << 21
+                   ) -> np.ndarray:
+    """Per ego particle, how many constant-speed others on the table's path ever overlap it.
+
+    Args:
+        near: the particles near the table (``near_table``).
         s_o, v_o: the others' centres at time 0 (K,) m and speeds (K,) m/s.
         chunk: bound on the (particles x times x others) block evaluated at once.
 
     Returns:
         (N,) int: for each particle, the number of others overlapping it at one of its times.
     """
-    counts = np.zeros(len(s_e), dtype=np.int64)
-    lo, hi = table.lookup(s_e)
-    inside = np.flatnonzero(np.any(lo <= hi, axis=1))
+    counts = np.zeros(near.n_particles, dtype=np.int64)
+    inside, lo, hi, tau = near.inside, near.lo, near.hi, near.tau
     if not len(inside) or not len(s_o):
         return counts
-    lo, hi, tau = lo[inside], hi[inside], tau[inside]
     # only others that can be within the overlap range at some sampled time
     finite = lo <= hi
     t_max = float(tau.max())
@@ -206,34 +233,44 @@ class OccludedParticlesPlanner(Planner):
         a = sample_actions(rng, self._prev_actions, n, bcfg.transition_std_mps2,
                            bcfg.uniform_fraction, a_min, a_max)
         t = rng.uniform(0.0, ocfg.horizon_s, n)
-        # the trajectory up to T, sampled at most _CHECK_DT_S apart: "never overlaps" is tested
-        # at every sample, the last one being the particle's FRS point x_e(T)
+        s_e, _ = frs_const_accel(s0, v0, a, t, v_max)  # the FRS points x_e(T)
         m = int(np.ceil(ocfg.horizon_s / _CHECK_DT_S)) + 1
-        tau = t[:, None] * np.linspace(0.0, 1.0, m)[None, :]
-        s_traj, _ = frs_const_accel(s0[:, None], v0[:, None], a[:, None], tau, v_max)
-        s_e = s_traj[:, -1]
+        traj: list[tuple[np.ndarray, np.ndarray]] = []
 
         # phantoms over every occluded stretch of every conflicting movement
         hits = np.zeros(n, dtype=np.int64)
         n_phantoms = 0
         ph_xy = []
-        for tab in tables:
+        near: dict[int, NearTable] = {}  # per table, looked up only when something is on it
+
+        def near_of(i: int) -> NearTable:
+            if not traj:
+                # the trajectories up to T, sampled at most _CHECK_DT_S apart: "never
+                # overlaps" is tested at every sample (the last one is x_e(T))
+                tau = t[:, None] * np.linspace(0.0, 1.0, m)[None, :]
+                s_traj, _ = frs_const_accel(s0[:, None], v0[:, None], a[:, None], tau, v_max)
+                traj.append((s_traj, tau))
+            if i not in near:
+                near[i] = near_table(tables[i], *traj[0])
+            return near[i]
+
+        for i, tab in enumerate(tables):
             mv = tab.zone.other
             pv = path_visibility(obs.visibility, mv, ocfg.lane_sample_m)
             s_o, v_o = sample_phantoms(rng, pv, ocfg.phantoms_per_m, ocfg.speed_min_mps,
                                        ocfg.speed_max_mps)
             n_phantoms += len(s_o)
             ph_xy.append(mv.path.xy(s_o).reshape(-1, 2))
-            hits += count_overlaps(tab, s_traj, tau, s_o, v_o)
+            if len(s_o):
+                hits += count_overlaps(near_of(i), s_o, v_o)
         w_s = 1.0 - hits / n_phantoms if n_phantoms else np.ones(n)
 
         # observed vehicles: their measured speed, held; overlapping one rules the particle out
         for veh in obs.observed:
             for z, s_c in candidate_zones(tuple(tb.zone for tb in tables), veh.lane_id,
                                           veh.lane_pos_m, veh.length_m):
-                tab = next(tb for tb in tables if tb.zone is z)
-                hit = count_overlaps(tab, s_traj, tau, np.array([s_c]),
-                                     np.array([veh.speed_mps]))
+                i = next(k for k, tb in enumerate(tables) if tb.zone is z)
+                hit = count_overlaps(near_of(i), np.array([s_c]), np.array([veh.speed_mps]))
                 w_s = np.where(hit > 0, 0.0, w_s)
 
         w_d = desired_weight(a, u_d, bcfg.sigma_u_mps2)
