@@ -34,6 +34,16 @@ def _int_list(text: str) -> list[int]:
             f"expected comma-separated integers, got {text!r}") from None
 
 
+def _nonneg_int(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = -1
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return n
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="sumo-bireach",
@@ -119,6 +129,8 @@ def build_parser() -> argparse.ArgumentParser:
     fsub = fg.add_subparsers(dest="figures_command", required=True)
     f1 = fsub.add_parser("baseline1", help="Baseline-1 scenarios: bireach vs leading-edge")
     f1.add_argument("--out", type=Path, required=True)
+    f1.add_argument("--seeds", type=_nonneg_int, default=10,
+                    help="extra bireach planner seeds per scenario (default 10)")
     _common(f1)
 
     # config --------------------------------------------------------------------------------

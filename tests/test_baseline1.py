@@ -47,7 +47,8 @@ def test_scenario_timing():
     assert s1.others == () and len(s2.others) == 1
     o = s2.others[0]
     assert o.movement_id.startswith("W2C") and o.speed_mps == 8.0
-    # u_d takes the ego from 9 m/s to 3 m/s over 35 m in 2*35/(9+3) s; the other arrives then
-    assert o.arrival_s == pytest.approx(70.0 / 12.0, abs=1e-6)
+    # the other reaches its stop line when the ego would at its 9 m/s: 35 m / 9 m/s
+    assert o.arrival_s == pytest.approx(35.0 / 9.0, abs=1e-6)
+    assert o.depart_s == 0.0
     assert o.depart_front_s_m + 8.0 * o.arrival_s == pytest.approx(100.0, abs=1e-5)
     assert s2.ego.start_front_s_m == pytest.approx(65.0) and s2.ego.speed_mps == 9.0

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import csv
 from pathlib import Path
 
 import pytest
 from PIL import Image
 
 from sumo_bireach.config import Config
+from sumo_bireach.netbuild.baseline1 import ARRIVAL_S, ARRIVAL_UD_S
 from sumo_bireach.runner.episode import run_episode
 from sumo_bireach.runner.run_cmd import resolve_target
 from sumo_bireach.viz.figures import baseline1, table_markdown
@@ -21,7 +23,8 @@ pytestmark = pytest.mark.sumo
 @pytest.fixture(scope="module")
 def fig_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("baseline1")
-    rows = baseline1(out, Config(), n_frames=2, dpi=40)
+    rows = baseline1(out, Config(), n_frames=2, dpi=40, seeds=2,
+                     arrivals=(ARRIVAL_S, ARRIVAL_UD_S))
     return out, rows
 
 
@@ -35,8 +38,13 @@ def test_baseline1_writes_profiles_frames_and_table(fig_dir):
             Image.open(frames[0]).verify()
     md = (out / "baseline1.md").read_text()
     assert md == table_markdown(rows)
-    assert md.count("\n") == 2 + 2 * 3  # header, rule, 3 metrics x 2 scenarios
+    assert md.count("\n") == 2 + 2 * 4  # header, rule, 4 metrics x 2 scenarios
     assert (out / "baseline1.csv").read_text().count("\n") == 1 + 4
+    assert (out / "baseline1-seeds.md").read_text().count("\n") == 2 + 2 * 4
+    # bireach: the committed run and 2 more seeds; leading-edge once; per scenario
+    assert (out / "baseline1-seeds.csv").read_text().count("\n") == 1 + 2 * (3 + 1)
+    assert (out / "baseline1-arrivals.md").read_text().count("\n") == 2 + 2
+    assert (out / "baseline1-arrivals.csv").read_text().count("\n") == 1 + 2 * 2
 
 
 def test_baseline1_both_safe_and_bireach_brakes_no_harder_in_scenario_2(fig_dir):
@@ -45,9 +53,37 @@ def test_baseline1_both_safe_and_bireach_brakes_no_harder_in_scenario_2(fig_dir)
         assert per["bireach"]["outcome"] != "collision", key
         assert per["leading-edge"]["outcome"] != "collision", key
     # the scenario with the crossing vehicle, where the paper reports 27.5% less braking.
-    # (Scenario 1: both follow u_d; bireach's cluster mean overshoots it by a few percent.)
+    # (Scenario 1: leading-edge follows u_d exactly and never brakes harder; bireach's noisy
+    # cluster mean overshoots u_d by a few percent, so the paper's claim does not hold there.)
     s2 = rows["orzechowski-2"]
     assert s2["bireach"]["max_decel_mps2"] <= s2["leading-edge"]["max_decel_mps2"] + 1e-9
+
+
+def test_baseline1_bireach_creeps_in_scenario_2_for_every_seed(fig_dir):
+    out, rows = fig_dir
+    s2 = rows["orzechowski-2"]
+    le = s2["leading-edge"]
+    assert float(le["min_speed_mps"]) == 0.0  # the baseline stands still at the line
+    with open(out / "baseline1-seeds.csv") as fh:
+        runs = [r for r in csv.DictReader(fh)
+                if r["scenario"] == "orzechowski-2" and r["planner"] == "bireach"]
+    assert len(runs) == 3
+    for r in runs:
+        # never stands still, and is faster at the end than at its slowest: it creeps, then
+        # proceeds; and it brakes less hard than the baseline
+        assert float(r["min_speed_mps"]) > 0.1, r
+        assert float(r["terminal_speed_mps"]) > float(r["min_speed_mps"]) + 1.0, r
+        assert float(r["max_decel_mps2"]) < float(le["max_decel_mps2"]), r
+    assert s2["bireach"]["stopped_s"] == 0.0 and s2["bireach"]["outcome"] != "collision"
+
+
+def test_baseline1_arrivals_include_both_readings(fig_dir):
+    out, _ = fig_dir
+    with open(out / "baseline1-arrivals.csv") as fh:
+        runs = list(csv.DictReader(fh))
+    assert {round(float(r["arrival_s"]), 3) for r in runs} == {round(ARRIVAL_S, 3),
+                                                                 round(ARRIVAL_UD_S, 3)}
+    assert all(r["outcome"] != "collision" for r in runs)
 
 
 def test_run_animation_has_many_frames(tmp_path):

@@ -74,6 +74,8 @@ def main(argv: list[str] | None = None) -> int:
     _cli("figures", "baseline1", "--out", str(figs / "baseline1"))
     table = (args.results / "table.md").read_text()
     b1 = (figs / "baseline1" / "baseline1.md").read_text()
+    b1_seeds = (figs / "baseline1" / "baseline1-seeds.md").read_text()
+    b1_arrivals = (figs / "baseline1" / "baseline1-arrivals.md").read_text()
     bench = ""
     if not args.skip_bench:
         planners = json.loads(_cli("bench", "planners", "--planners",
@@ -116,7 +118,18 @@ The paper's numbers (74 intersections x 1000 scenarios):
 
 {b1}
 The paper reports, in scenario 2, 27.5% lower maximum deceleration and 57.9% higher terminal
-speed for its method, with one brake instead of two.
+speed for its method, with one brake instead of two, and that it creeps instead of stopping.
+
+`bireach` is stochastic; the same scenarios with 10 more planner seeds (median [min, max], number
+of runs; `leading-edge` is deterministic):
+
+{b1_seeds}
+SPEC §9 times scenario 2's other to reach the junction "when the ego would". We read it as: when
+the ego would at its 9 m/s (3.89 s, the committed file). The other reading, when the ego would
+slowing along u_d (5.83 s), has the other cross just as the ego crawls to the stop line. Both
+planners over a range of arrival times (min v: lowest speed; stood: time below 0.05 m/s):
+
+{b1_arrivals}
 
 {bench}## Figures
 

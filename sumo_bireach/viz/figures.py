@@ -1,13 +1,22 @@
 """``sumo-bireach figures``: the paper's Baseline-1 comparison (its Figure 3 d, e, i, j).
 
 Runs ``bireach`` and ``leading-edge`` on the two recreated scenarios, draws their speed and
-acceleration profiles and key frames, and writes a table of abrupt brakes, maximum deceleration
-and terminal speed with the percent difference.
+acceleration profiles and key frames, and writes a table of abrupt brakes, maximum deceleration,
+terminal speed and minimum speed with the percent difference (``baseline1.md``/``.csv``).
+
+Two more tables make the comparison honest about what one run can show:
+
+* ``baseline1-seeds``: ``bireach`` is stochastic, so both scenarios again with ``seeds`` other
+  planner seeds (the scenario index changes, nothing else); median, min and max of each metric.
+  ``leading-edge`` is deterministic and runs once.
+* ``baseline1-arrivals``: scenario 2 with the other's arrival at each time of ``arrivals``
+  (both readings of SPEC §9's "when the ego would" among them), both planners.
 """
 
 from __future__ import annotations
 
 import csv
+import dataclasses
 from pathlib import Path
 
 import matplotlib
@@ -18,6 +27,7 @@ import numpy as np
 
 from ..config import Config
 from ..errors import BireachError
+from ..netbuild.baseline1 import ARRIVALS_S, OTHER_MOVEMENT, with_arrival
 from ..runner.episode import run_episode
 from ..runner.run_cmd import resolve_target
 from .frames import plot_run
@@ -25,42 +35,115 @@ from .frames import plot_run
 PLANNERS = ("bireach", "leading-edge")
 SCENARIO_FILES = ("orzechowski-1.toml", "orzechowski-2.toml")
 METRICS = (("abrupt_brakes", "abrupt brakes"), ("max_decel_mps2", "max deceleration [m/s²]"),
-           ("terminal_speed_mps", "terminal speed [m/s]"))
+           ("terminal_speed_mps", "terminal speed [m/s]"), ("min_speed_mps", "minimum speed [m/s]"))
+SEEDS = 10
+STOPPED_MPS = 0.05  # slower than this counts as standing (the ``stopped_s`` column)
 
 
 def default_scenario_dir() -> Path:
     return Path(__file__).resolve().parents[2] / "scenarios"
 
 
-def baseline1(out_dir: Path, config: Config, scenario_dir: Path | None = None,
-              planners: tuple[str, ...] = PLANNERS, n_frames: int = 3,
-              dpi: int = 90) -> dict[str, dict[str, dict]]:
-    """Run both scenarios with both planners; write profiles, key frames and the table.
+def _run(rm, sc, planner: str, cfg: Config, record: bool = False):
+    """One episode; its result row with the minimum speed and time stood still added."""
+    res = run_episode(rm, sc, planner, cfg, record=True)
+    if res.row["outcome"] == "error":
+        raise BireachError(f"{sc.network}-{sc.index} with {planner} failed: {res.row['error']}")
+    v = np.array([r.ego.speed_mps for r in res.steps])
+    row = dict(res.row, min_speed_mps=round(float(v.min()), 6),
+               stopped_s=round(float(np.count_nonzero(v < STOPPED_MPS) * cfg.sim.step_s), 6))
+    return row, res
 
-    Returns {scenario: {planner: result row}}.
+
+def baseline1(out_dir: Path, config: Config, scenario_dir: Path | None = None,
+              planners: tuple[str, ...] = PLANNERS, n_frames: int = 3, dpi: int = 90,
+              seeds: int = SEEDS, arrivals: tuple[float, ...] = ARRIVALS_S
+              ) -> dict[str, dict[str, dict]]:
+    """Run both scenarios with both planners; write profiles, key frames and the tables.
+
+    Returns {scenario: {planner: result row}} of the committed scenarios (the main table).
     """
     scenario_dir = Path(scenario_dir or default_scenario_dir())
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     rows: dict[str, dict[str, dict]] = {}
+    spread: dict[str, dict[str, list[dict]]] = {}
+    loaded = {}
     for fname in SCENARIO_FILES:
         path = scenario_dir / fname
         if not path.is_file():
             raise BireachError(f"Baseline-1 scenario not found: {path}")
         key = path.stem
-        rows[key] = {}
+        rows[key], spread[key] = {}, {}
         profiles = {}
         for planner in planners:
             sc, rm, cfg = resolve_target(path, 0, 0, config)
-            res = run_episode(rm, sc, planner, cfg, record=True)
-            if res.row["outcome"] == "error":
-                raise BireachError(f"{key} with {planner} failed: {res.row['error']}")
-            rows[key][planner] = res.row
-            profiles[planner] = res
-            plot_run(res, rm, sc, cfg, out_dir / f"{key}-{planner}", n_frames=n_frames, dpi=dpi)
+            loaded[key] = (sc, rm, cfg)
+            rows[key][planner], profiles[planner] = _run(rm, sc, planner, cfg)
+            plot_run(profiles[planner], rm, sc, cfg, out_dir / f"{key}-{planner}",
+                     n_frames=n_frames, dpi=dpi)
+            spread[key][planner] = [rows[key][planner]]
+            if planner != "leading-edge":  # the deterministic baseline runs once
+                for k in range(1, seeds + 1):
+                    other_seed = dataclasses.replace(sc, index=1000 * sc.index + k)
+                    spread[key][planner].append(_run(rm, other_seed, planner, cfg)[0])
         _profiles(profiles, out_dir / f"{key}-profiles.png", key, dpi)
     _table(rows, planners, out_dir)
+    _write(out_dir / "baseline1-seeds", seeds_markdown(spread, planners), [
+        {"scenario": key, "planner": pl, "run": i, **{c: r[c] for c, _ in METRICS}}
+        for key, per in spread.items() for pl, rs in per.items() for i, r in enumerate(rs)])
+    if arrivals and "orzechowski-2" in loaded:
+        sc, rm, cfg = loaded["orzechowski-2"]
+        scan = {}
+        for t_arr in arrivals:
+            other = with_arrival(rm.movements[OTHER_MOVEMENT], t_arr, cfg)
+            sc_t = dataclasses.replace(sc, others=(other,))
+            scan[round(t_arr, 3)] = {pl: _run(rm, sc_t, pl, cfg)[0] for pl in planners}
+        _write(out_dir / "baseline1-arrivals", arrivals_markdown(scan, planners), [
+            {"arrival_s": t, "planner": pl, "outcome": r["outcome"], "stopped_s": r["stopped_s"],
+             **{c: r[c] for c, _ in METRICS}} for t, per in scan.items() for pl, r in per.items()])
     return rows
+
+
+def _write(stem: Path, markdown: str, records: list[dict]) -> None:
+    stem.with_suffix(".md").write_text(markdown)
+    if records:
+        with open(stem.with_suffix(".csv"), "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(records[0]), lineterminator="\n")
+            w.writeheader()
+            w.writerows(records)
+
+
+def seeds_markdown(spread: dict[str, dict[str, list[dict]]], planners=PLANNERS) -> str:
+    """Median [min, max] of each metric over the runs of each (scenario, planner)."""
+    lines = ["| scenario | metric | " + " | ".join(f"{p} (runs)" for p in planners) + " |",
+             "| --- | --- |" + " --- |" * len(planners)]
+    for key, per in spread.items():
+        for col, label in METRICS:
+            cells = []
+            for pl in planners:
+                x = np.array([float(r[col]) for r in per[pl]])
+                fmt = "{:.0f}" if col == "abrupt_brakes" else "{:.2f}"
+                cell = fmt.format(np.median(x))
+                if len(x) > 1:
+                    cell += f" [{fmt.format(x.min())}, {fmt.format(x.max())}]"
+                cells.append(f"{cell} ({len(x)})")
+            lines.append(f"| {key} | {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def arrivals_markdown(scan: dict[float, dict[str, dict]], planners=PLANNERS) -> str:
+    """Scenario 2 per arrival time of the other: outcome and metrics of each planner."""
+    cols = [("outcome", "{}"), ("max_decel_mps2", "{:.2f}"), ("terminal_speed_mps", "{:.2f}"),
+            ("min_speed_mps", "{:.2f}"), ("stopped_s", "{:.1f}")]
+    head = ["arrival [s]"] + [f"{p} {c}" for p in planners for c in
+                              ("outcome", "max decel", "terminal v", "min v", "stood [s]")]
+    lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+    for t, per in scan.items():
+        cells = [f"{t:.2f}"] + [fmt.format(per[p][c] if c == "outcome" else float(per[p][c]))
+                                for p in planners for c, fmt in cols]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
 
 
 def _profiles(results: dict, path: Path, title: str, dpi: int) -> None:
@@ -116,8 +199,11 @@ def _table(rows, planners, out_dir: Path) -> None:
 
 def figures_command(args, config: Config) -> int:
     if args.figures_command == "baseline1":
-        rows = baseline1(args.out, config)
+        rows = baseline1(args.out, config, seeds=args.seeds)
         print(table_markdown(rows))
+        for name in ("baseline1-seeds.md", "baseline1-arrivals.md"):
+            if (args.out / name).is_file():
+                print((args.out / name).read_text())
         print(f"wrote {args.out}")
         return 0
     raise BireachError(f"unknown figure {args.figures_command}")  # pragma: no cover
