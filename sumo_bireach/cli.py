@@ -34,6 +34,16 @@ def _int_list(text: str) -> list[int]:
             f"expected comma-separated integers, got {text!r}") from None
 
 
+def _nonneg_float(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        x = -1.0
+    if not x >= 0.0 or x == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}")
+    return x
+
+
 def _nonneg_int(text: str) -> int:
     try:
         n = int(text)
@@ -102,6 +112,9 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--force", action="store_true",
                     help="start over even if DIR holds results of another config")
     sw.add_argument("--no-progress", action="store_true", help="no live progress bar")
+    sw.add_argument("--task-timeout", type=_nonneg_float, default=600.0, metavar="SECONDS",
+                    help="wall-clock limit of one run (local executor; default 600, 0: none); "
+                         "a run that exceeds it becomes an error row")
     _common(sw)
 
     # report --------------------------------------------------------------------------------

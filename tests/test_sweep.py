@@ -74,6 +74,13 @@ class KillOnOne(_OnOne):
         os.kill(os.getpid(), signal.SIGKILL)
 
 
+class HangOnOne(_OnOne):
+    target = ("mini-b", 2)
+
+    def misbehave(self) -> None:  # what a hung SUMO does
+        time.sleep(3600)
+
+
 # --- fixtures --------------------------------------------------------------------------------
 
 
@@ -222,6 +229,26 @@ def test_failing_and_crashing_runs_become_one_error_row_each(nets, reference, tm
     crash = next(r for r in rows if r["outcome"] == "error" and r["planner"] == kill_p)
     assert crash["ego_movement"] and crash["config_hash"] == Config().hash()
     # every other run is exactly the naive planner's run of the reference sweep
+    ref = {(r["network"], r["scenario_index"]): r for r in _rows(reference / "runs.csv")
+           if r["planner"] == "naive"}
+    for r in rows:
+        if r["outcome"] != "error":
+            expect = dict(ref[(r["network"], r["scenario_index"])], planner=r["planner"])
+            assert strip_timing([r]) == strip_timing([expect])
+
+
+def test_a_hung_run_becomes_an_error_row_and_the_sweep_goes_on(nets, reference, tmp_path,
+                                                             monkeypatch):
+    monkeypatch.syspath_prepend(str(TESTS_DIR))
+    hang_p = f"{__name__}:HangOnOne"
+    networks = find_networks([nets / "mini-a", nets / "mini-b"])
+    res = run_sweep(networks, [hang_p], 3, 0, tmp_path, Config(), jobs=2, progress=False,
+                    task_timeout_s=8.0)
+    rows = _rows(tmp_path / "runs.csv")
+    assert len(rows) == 6 and res.errors == 1
+    (hung,) = [r for r in rows if r["outcome"] == "error"]
+    assert (hung["network"], hung["scenario_index"]) == ("mini-b", "2")
+    assert "--task-timeout 8 s" in hung["error"] and hung["ego_movement"]
     ref = {(r["network"], r["scenario_index"]): r for r in _rows(reference / "runs.csv")
            if r["planner"] == "naive"}
     for r in rows:

@@ -189,6 +189,7 @@ class _Worker:
                     os.environ[k] = v
         child.close()
         self.task: Task | None = None
+        self.started = 0.0  # time.monotonic() when it got its task
 
     def stop(self, timeout_s: float = 2.0) -> None:
         try:
@@ -213,12 +214,15 @@ class LocalExecutor:
 
     name = "local"
 
-    def __init__(self, config: Config, jobs: int) -> None:
+    def __init__(self, config: Config, jobs: int, task_timeout_s: float | None = None) -> None:
         import multiprocessing
 
         if jobs < 1:
             raise InputError(f"--jobs must be at least 1, got {jobs}")
+        if task_timeout_s is not None and not task_timeout_s > 0:
+            raise InputError(f"--task-timeout must be positive, got {task_timeout_s}")
         self.config, self.jobs = config, jobs
+        self.task_timeout_s = task_timeout_s
         self._ctx = multiprocessing.get_context("spawn")
         self._workers: list[_Worker] = []
         self.restarts = 0
@@ -277,6 +281,7 @@ class LocalExecutor:
                         try:
                             w.conn.send(task)
                             w.task = task
+                            w.started = time.monotonic()
                         except (BrokenPipeError, EOFError, OSError):
                             # the worker died while idle: not this task's fault, try it again
                             send_failures[task] += 1
@@ -293,7 +298,27 @@ class LocalExecutor:
                 for w in busy:
                     handles[w.conn] = w
                     handles[w.proc.sentinel] = w
-                for h in wait(list(handles)):
+                timeout = None
+                if self.task_timeout_s is not None:
+                    first_due = min(w.started for w in busy) + self.task_timeout_s
+                    timeout = max(first_due - time.monotonic(), 0.0)
+                ready = wait(list(handles), timeout)
+                if not ready:  # a run has taken too long: its worker goes, the run is an error
+                    now = time.monotonic()
+                    for w in busy:
+                        if now - w.started < self.task_timeout_s:
+                            continue
+                        task, w.task = w.task, None
+                        result = self._collect(w)  # it may have finished just now
+                        if result is not None:
+                            yield result
+                            continue
+                        self._replace(self._workers.index(w))
+                        msg = (f"run took longer than --task-timeout {self.task_timeout_s:g} s; "
+                               f"its worker was killed")
+                        yield TaskResult(task, failure_row(task, self.config, msg), 0.0)
+                    continue
+                for h in ready:
                     w = handles[h]
                     if w.task is None:  # both its handles fired; already handled
                         continue
@@ -409,10 +434,14 @@ class RayExecutor:
 
 
 def make_executor(kind: str, config: Config, jobs: int | None = None,
-                  ray_address: str | None = None):
-    """The executor for ``--executor``: ``local`` (default ``jobs`` = usable cores) or ``ray``."""
+                  ray_address: str | None = None, task_timeout_s: float | None = None):
+    """The executor for ``--executor``: ``local`` (default ``jobs`` = usable cores) or ``ray``.
+
+    ``task_timeout_s``: the local pool kills a worker whose run takes longer (wall clock) and
+    records that run as an ``error`` row; Ray has no such limit here.
+    """
     if kind == "local":
-        return LocalExecutor(config, jobs or usable_cores())
+        return LocalExecutor(config, jobs or usable_cores(), task_timeout_s)
     if kind == "ray":
         return RayExecutor(config, jobs, ray_address)
     raise InputError(f"unknown executor {kind!r} (local, ray)")

@@ -230,11 +230,12 @@ def run_sweep(networks: Sequence[NetworkRef], planners: Sequence[str], scenarios
               root_seed: int, out: Path, config: Config, *, executor=None,
               executor_kind: str = "local", jobs: int | None = None,
               ray_address: str | None = None, force: bool = False,
-              progress: bool = True) -> SweepResult:
+              progress: bool = True, task_timeout_s: float | None = None) -> SweepResult:
     """Run every missing (network, scenario, planner) and write the results folder.
 
     ``executor`` (from :func:`make_executor`) is used and left open when given; otherwise one is
-    made from ``executor_kind``/``jobs``/``ray_address`` and closed at the end.
+    made from ``executor_kind``/``jobs``/``ray_address``/``task_timeout_s`` and closed at the end.
+    A run that exceeds ``task_timeout_s`` (local pool only) is an ``error`` row like a crash.
     """
     if scenarios < 1:
         raise InputError(f"--scenarios must be at least 1, got {scenarios}")
@@ -249,13 +250,13 @@ def run_sweep(networks: Sequence[NetworkRef], planners: Sequence[str], scenarios
     lock = lock_results(out)
     try:
         return _sweep(networks, planners, scenarios, root_seed, out, config, executor,
-                      executor_kind, jobs, ray_address, force, progress)
+                      executor_kind, jobs, ray_address, force, progress, task_timeout_s)
     finally:
         lock.close()
 
 
 def _sweep(networks, planners, scenarios, root_seed, out, config, executor, executor_kind, jobs,
-           ray_address, force, progress) -> SweepResult:
+           ray_address, force, progress, task_timeout_s) -> SweepResult:
     done = prepare_results(out, config, root_seed, force)
     wanted = [Task(n.name, str(n.path), i, p, root_seed)
               for n in networks for i in range(scenarios) for p in planners]
@@ -268,7 +269,7 @@ def _sweep(networks, planners, scenarios, root_seed, out, config, executor, exec
     t0 = time.monotonic()
     owned = executor is None and bool(todo)
     if owned:
-        executor = make_executor(executor_kind, config, jobs, ray_address)
+        executor = make_executor(executor_kind, config, jobs, ray_address, task_timeout_s)
     try:
         with RunsJournal(out / RUNS_CSV) as journal:
             if todo:
@@ -326,7 +327,8 @@ def sweep_command(args, cfg: Config) -> int:
         jobs = usable_cores()
     res = run_sweep(networks, args.planners, args.scenarios, args.seed, args.out, cfg,
                     executor_kind=args.executor, jobs=jobs, ray_address=args.ray_address,
-                    force=args.force, progress=not args.no_progress)
+                    force=args.force, progress=not args.no_progress,
+                    task_timeout_s=args.task_timeout or None)
     where = (f"{jobs} jobs, local" if args.executor == "local"
              else f"ray{' at ' + args.ray_address if args.ray_address else ''}")
     print(format_result(res, where))
