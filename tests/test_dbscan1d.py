@@ -139,6 +139,18 @@ def test_random_inputs_match_sklearn(kind):
 
 
 @pytest.mark.unit
+@pytest.mark.parametrize("kind", KINDS)
+def test_ascending_inputs_match_sklearn(kind):
+    # ascending input takes its own path (no sort, clusters numbered left to right)
+    rng = np.random.default_rng(200 + KINDS.index(kind))
+    for _ in range(120):
+        n = _random_n(rng)
+        x = np.sort(_values(rng, n, kind))
+        w = _weights(rng, n, WEIGHT_MODES[int(rng.integers(len(WEIGHT_MODES)))])
+        assert_same(x, EPS, _scale_min_samples(rng, _min_samples(rng, n), w), w)
+
+
+@pytest.mark.unit
 @pytest.mark.parametrize("eps", [0.05, 0.1, 0.3, 0.5, 1.0])
 def test_other_eps_on_grids(eps):
     rng = np.random.default_rng(int(eps * 1000))

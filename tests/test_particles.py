@@ -6,9 +6,8 @@ import numpy as np
 import pytest
 
 from sumo_bireach.config import Clusterer
-from sumo_bireach.planners.dbscan1d import dbscan_1d_sklearn
+from sumo_bireach.planners.dbscan1d import dbscan_1d, dbscan_1d_sklearn
 from sumo_bireach.planners.particles import (
-    _dbscan_sorted,
     combined_weight,
     desired_weight,
     frs_const_accel,
@@ -167,7 +166,7 @@ def test_sorted_fast_path_equals_sklearn_on_ties_and_duplicates():
         n = int(rng.integers(12, 300))
         x = np.sort(_random_actions(rng, trial % 4, n))
         for eps, ms in ((0.2, 0.05 * n), (0.1, 3.0), (0.3, 10)):
-            np.testing.assert_array_equal(_dbscan_sorted(x, eps, ms),
+            np.testing.assert_array_equal(dbscan_1d(x, eps, ms),
                                           dbscan_1d_sklearn(x, eps, ms))
 
 

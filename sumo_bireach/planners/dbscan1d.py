@@ -254,12 +254,16 @@ def dbscan_1d(
         return _dbscan_small(x, eps, min_samples, w)
 
     r2 = eps * eps
-    order = np.argsort(x)
-    xs = x[order]
+    # Ascending input (bireach's resampled actions) needs no sort: ``order`` None stands for
+    # the identity permutation, and sklearn's clusters are then numbered left to right.
+    ascending = not (x[1:] < x[:-1]).any()
+    order = None if ascending else np.argsort(x)
+    xs = x if ascending else x[order]
 
     # Distinct values u[0] < ... < u[m-1]; duplicates share neighbourhood, core status and
     # label.  u[k] occupies sorted positions pos[k]:pos[k+1]; first[k] is the lowest
-    # original index holding u[k] (the one sklearn's index-order loop meets first).
+    # original index holding u[k] (the one sklearn's index-order loop meets first; not needed
+    # for ascending input).
     dup = xs[1:] == xs[:-1]
     if dup.any():
         is_new = np.empty(n, dtype=bool)
@@ -268,7 +272,7 @@ def dbscan_1d(
         starts = np.flatnonzero(is_new)
         u = xs[starts]
         pos = np.append(starts, n)
-        first = np.minimum.reduceat(order, starts)
+        first = None if ascending else np.minimum.reduceat(order, starts)
     else:
         starts = None
         u = xs
@@ -297,7 +301,8 @@ def dbscan_1d(
     if w is None:
         strength = hi - lo if starts is None else pos[hi] - pos[lo]
     else:
-        strength = _window_sums(x, w, order, pos[lo], pos[hi], min_samples)
+        strength = _window_sums(x, w, np.arange(n) if ascending else order, pos[lo], pos[hi],
+                                min_samples)
     core = strength >= min_samples
 
     # ncore[k] = number of core values before k, so [a, b) holds a core iff ncore[b] > ncore[a].
@@ -312,14 +317,18 @@ def dbscan_1d(
     # values are in one cluster iff they are neighbours.  comp[k] = (#starts <= k) - 1.
     start = core & (ncore_k == ncore_lo)
     comp = np.cumsum(start) - 1
-    # sklearn numbers clusters in the order its index-order loop meets their first core point.
-    start_pos = np.flatnonzero(start)
-    n_comp = start_pos.shape[0]
+    # sklearn numbers clusters in the order its index-order loop meets their first core point
+    # (on ascending input: left to right, so the component number is the label).
     big = np.iinfo(np.intp).max
-    first_core = np.minimum.reduceat(np.where(core, first, big), start_pos)
-    comp_label = np.empty(n_comp + 1, dtype=np.intp)
-    comp_label[np.argsort(first_core)] = np.arange(n_comp)
-    comp_label[n_comp] = big  # comp == -1 (before the first cluster) maps here
+    if ascending:
+        comp_label = np.append(np.arange(int(comp[-1]) + 1, dtype=np.intp), big)
+    else:
+        start_pos = np.flatnonzero(start)
+        n_comp = start_pos.shape[0]
+        first_core = np.minimum.reduceat(np.where(core, first, big), start_pos)
+        comp_label = np.empty(n_comp + 1, dtype=np.intp)
+        comp_label[np.argsort(first_core)] = np.arange(n_comp)
+        comp_label[n_comp] = big  # comp == -1 (before the first cluster) maps here
     # Value k joins the cluster of the nearest core on its left if one lies in [lo[k], k], and
     # that of the nearest core on its right if one lies in [k, hi[k]).  The left one is in
     # cluster comp[k]; on the right at most one cluster starts within [k, hi[k]), so the right
@@ -332,8 +341,11 @@ def dbscan_1d(
     lab_right = comp_label[comp[hi - 1]]
     labels_u = np.where(left_ok, np.minimum(lab_left, lab_right), np.where(right_ok, lab_right, -1))
 
+    per_point = labels_u if starts is None else np.repeat(labels_u, np.diff(pos))
+    if ascending:
+        return per_point.astype(np.intp, copy=False)
     labels = np.empty(n, dtype=np.intp)
-    labels[order] = labels_u if starts is None else np.repeat(labels_u, np.diff(pos))
+    labels[order] = per_point
     return labels
 
 

@@ -8,8 +8,6 @@ Particles are plain numpy arrays; nothing here loops over particles in Python.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from ..config import Clusterer
@@ -23,10 +21,6 @@ __all__ = [
     "sample_actions",
     "select_action",
 ]
-
-# dbscan_1d replicates sklearn's brute-force neighbour search up to this size; the sorted fast
-# path below covers only the KD-tree regime above it.
-_BRUTE_MAX_N = 11
 
 
 def frs_const_accel(s0: np.ndarray | float, v0: np.ndarray | float, a: np.ndarray | float,
@@ -205,9 +199,6 @@ def select_action(actions: np.ndarray, eps: float, min_fraction: float,
         clusterer = Clusterer(clusterer)
     if clusterer is Clusterer.SKLEARN:
         labels = np.asarray(dbscan_1d_sklearn(x, eps, min_samples))
-    elif (len(x) > _BRUTE_MAX_N and math.isfinite(x[0]) and math.isfinite(x[-1])
-          and not (x[1:] < x[:-1]).any()):
-        labels = _dbscan_sorted(x, eps, min_samples)
     else:
         labels = dbscan_1d(x, eps, min_samples)
     member = labels >= 0
@@ -219,61 +210,3 @@ def select_action(actions: np.ndarray, eps: float, min_fraction: float,
     means = sums / np.maximum(counts, 1)
     means[counts == 0] = np.inf
     return float(means.min()), labels
-
-
-def _dbscan_sorted(x: np.ndarray, eps: float, min_samples: float) -> np.ndarray:
-    """:func:`~sumo_bireach.planners.dbscan1d.dbscan_1d` for ascending, finite x with more than
-    11 values and no weights: the same labels (scikit-learn's), without the sorting and the
-    cluster renumbering that ascending input makes unnecessary.
-
-    Neighbours are exactly scikit-learn's KD-tree test (x_j − x_i)² <= eps², as in dbscan_1d.
-    On ascending input scikit-learn's index-order loop meets the clusters from left to right,
-    so cluster k is the k-th component of core values from the left, and a border value that
-    two clusters reach takes the left one.
-    """
-    n = len(x)
-    r2 = eps * eps
-    new = np.empty(n, dtype=bool)
-    new[0] = True
-    np.not_equal(x[1:], x[:-1], out=new[1:])
-    starts = new.nonzero()[0]
-    u = x[starts]  # distinct values; u[k] occupies positions pos[k]:pos[k+1]
-    m = len(u)
-    pos = np.empty(m + 1, dtype=np.int64)
-    pos[:m] = starts
-    pos[m] = n
-    # hi[k] = #{j : u[j] <= u[k] + eps} from a stable merge of two ascending runs (timsort
-    # merges them in linear time), then the exact squared test at both sides of the boundary.
-    merged = np.concatenate((u, u + eps)).argsort(kind="stable")
-    hi = (merged >= m).nonzero()[0]
-    hi -= np.arange(m)
-    u_ext = np.empty(m + 1)
-    u_ext[:m] = u
-    u_ext[m] = np.inf
-    while True:
-        d = u_ext[hi - 1] - u
-        step = d * d > r2
-        if not step.any():
-            break
-        hi -= step
-    while True:
-        d = u_ext[hi] - u
-        step = d * d <= r2
-        if not step.any():
-            break
-        hi += step
-    lo = np.bincount(hi, minlength=m + 1)[:m].cumsum()  # symmetric: first j reaching k
-    core = (pos[hi] - pos[lo]) >= min_samples
-    ncore = np.empty(m + 1, dtype=np.int64)  # core values before k
-    ncore[0] = 0
-    np.cumsum(core, out=ncore[1:])
-    if ncore[m] == 0:
-        return np.full(n, -1, dtype=np.intp)
-    ncore_lo = ncore[lo]
-    comp = (core & (ncore[:m] == ncore_lo)).cumsum()  # a new component: no core in [lo, k)
-    comp -= 1
-    left_ok = ncore[1:] > ncore_lo  # a core in [lo, k]: the nearest left one is in comp[k]
-    right_ok = ncore[hi] > ncore[:m]  # a core in [k, hi): in comp[hi - 1]
-    lab = np.where(left_ok, comp, comp[hi - 1])
-    lab[~(left_ok | right_ok)] = -1
-    return lab.repeat(pos[1:] - pos[:m]).astype(np.intp, copy=False)
