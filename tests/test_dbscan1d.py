@@ -126,28 +126,20 @@ WEIGHT_MODES = ["none", "none", "int", "dyadic", "uniform", "equal", "levels"]
 
 
 @pytest.mark.unit
+@pytest.mark.parametrize("ascending", [False, True], ids=["any-order", "ascending"])
 @pytest.mark.parametrize("kind", KINDS)
-def test_random_inputs_match_sklearn(kind):
-    rng = np.random.default_rng(100 + KINDS.index(kind))
-    for _ in range(250):
+def test_random_inputs_match_sklearn(kind, ascending):
+    # ascending input takes its own path (no sort, clusters numbered left to right)
+    rng = np.random.default_rng(100 + KINDS.index(kind) + 100 * ascending)
+    for _ in range(120 if ascending else 250):
         n = _random_n(rng)
         x = _values(rng, n, kind)
+        if ascending:
+            x = np.sort(x)
         mode = WEIGHT_MODES[int(rng.integers(len(WEIGHT_MODES)))]
         w = _weights(rng, n, mode)
         ms = _scale_min_samples(rng, _min_samples(rng, n), w)
         assert_same(x, EPS, ms, w)
-
-
-@pytest.mark.unit
-@pytest.mark.parametrize("kind", KINDS)
-def test_ascending_inputs_match_sklearn(kind):
-    # ascending input takes its own path (no sort, clusters numbered left to right)
-    rng = np.random.default_rng(200 + KINDS.index(kind))
-    for _ in range(120):
-        n = _random_n(rng)
-        x = np.sort(_values(rng, n, kind))
-        w = _weights(rng, n, WEIGHT_MODES[int(rng.integers(len(WEIGHT_MODES)))])
-        assert_same(x, EPS, _scale_min_samples(rng, _min_samples(rng, n), w), w)
 
 
 @pytest.mark.unit

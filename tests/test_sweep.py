@@ -121,6 +121,17 @@ def _without_timing_text(path: Path) -> str:
                      for ln in lines)
 
 
+def _assert_others_are_naive_runs(rows: list[dict[str, str]], reference: Path) -> None:
+    """Every non-error row is exactly the naive planner's run of the reference sweep (the
+    test planners are naive until they misbehave)."""
+    ref = {(r["network"], r["scenario_index"]): r for r in _rows(reference / "runs.csv")
+           if r["planner"] == "naive"}
+    for r in rows:
+        if r["outcome"] != "error":
+            expect = dict(ref[(r["network"], r["scenario_index"])], planner=r["planner"])
+            assert strip_timing([r]) == strip_timing([expect])
+
+
 # --- tests ------------------------------------------------------------------------------------
 
 
@@ -228,13 +239,7 @@ def test_failing_and_crashing_runs_become_one_error_row_each(nets, reference, tm
     # the error rows still say which scenario it was
     crash = next(r for r in rows if r["outcome"] == "error" and r["planner"] == kill_p)
     assert crash["ego_movement"] and crash["config_hash"] == Config().hash()
-    # every other run is exactly the naive planner's run of the reference sweep
-    ref = {(r["network"], r["scenario_index"]): r for r in _rows(reference / "runs.csv")
-           if r["planner"] == "naive"}
-    for r in rows:
-        if r["outcome"] != "error":
-            expect = dict(ref[(r["network"], r["scenario_index"])], planner=r["planner"])
-            assert strip_timing([r]) == strip_timing([expect])
+    _assert_others_are_naive_runs(rows, reference)
 
 
 def test_a_hung_run_becomes_an_error_row_and_the_sweep_goes_on(nets, reference, tmp_path,
@@ -249,12 +254,7 @@ def test_a_hung_run_becomes_an_error_row_and_the_sweep_goes_on(nets, reference, 
     (hung,) = [r for r in rows if r["outcome"] == "error"]
     assert (hung["network"], hung["scenario_index"]) == ("mini-b", "2")
     assert "--task-timeout 8 s" in hung["error"] and hung["ego_movement"]
-    ref = {(r["network"], r["scenario_index"]): r for r in _rows(reference / "runs.csv")
-           if r["planner"] == "naive"}
-    for r in rows:
-        if r["outcome"] != "error":
-            expect = dict(ref[(r["network"], r["scenario_index"])], planner=r["planner"])
-            assert strip_timing([r]) == strip_timing([expect])
+    _assert_others_are_naive_runs(rows, reference)
 
 
 def test_changed_config_is_refused_unless_force_and_sweeps_extend(nets, reference, tmp_path):
