@@ -13,7 +13,7 @@ from sumo_bireach.netbuild.baseline1 import ARRIVAL_S, ARRIVAL_UD_S
 from sumo_bireach.runner.episode import run_episode
 from sumo_bireach.runner.run_cmd import resolve_target
 from sumo_bireach.viz.figures import baseline1, table_markdown
-from sumo_bireach.viz.frames import plot_run
+from sumo_bireach.viz.frames import key_frame_indices, plot_run
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -94,3 +94,23 @@ def test_run_animation_has_many_frames(tmp_path):
     assert gif in written
     with Image.open(gif) as im:
         assert im.n_frames > 1
+
+
+@pytest.mark.unit
+def test_key_frames_show_start_end_riskiest_and_slowest_steps():
+    from types import SimpleNamespace as NS
+
+    speeds = [9.0, 8.0, 6.0, 3.0, 0.5, 1.0, 2.0, 4.0, 6.0, 8.0]
+    risks = [0.0, 0.0, 0.2, 0.9, 0.4, 0.1, 0.0, 0.0, 0.0, 0.0]
+    steps = [NS(ego=NS(speed_mps=v), command=NS(risk=r))
+             for v, r in zip(speeds, risks, strict=True)]
+    assert key_frame_indices(steps, 1) == [0]
+    assert key_frame_indices(steps, 2) == [0, 9]
+    assert key_frame_indices(steps, 3) == [0, 3, 9]  # + the riskiest
+    assert key_frame_indices(steps, 4) == [0, 3, 4, 9]  # + the slowest
+    five = key_frame_indices(steps, 5)
+    assert len(five) == 5 and set(five) > {0, 3, 4, 9} and 6 <= five[-2] <= 7  # the widest gap
+    assert key_frame_indices(steps, 50) == list(range(10))
+    assert key_frame_indices([], 3) == []
+    no_risk = [NS(ego=s.ego, command=NS(risk=0.0)) for s in steps]
+    assert key_frame_indices(no_risk, 3) == [0, 4, 9]

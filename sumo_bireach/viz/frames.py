@@ -102,10 +102,30 @@ def draw_frame(ax, rec, rm, scenario, route, half: float = VIEW_HALF_M,
                  fontsize=8)
 
 
-def key_frame_indices(n_steps: int, n_frames: int) -> list[int]:
-    if n_steps == 0:
+def key_frame_indices(steps, n_frames: int) -> list[int]:
+    """The steps to draw: the first and the last, the step of highest risk (if any), the
+    slowest step after the start, then steps as far as possible from those chosen, up to
+    ``n_frames`` in all (fewer when the run is shorter), in time order."""
+    n = len(steps)
+    if n == 0:
         return []
-    return sorted(set(np.linspace(0, n_steps - 1, max(1, n_frames)).round().astype(int)))
+    want = min(max(1, n_frames), n)
+    risk = np.array([r.command.risk for r in steps], dtype=float)
+    speed = np.array([r.ego.speed_mps for r in steps], dtype=float)
+    candidates = [0, n - 1]
+    if risk.max() > 0.0:
+        candidates.append(int(np.argmax(risk)))
+    if n > 1:
+        candidates.append(1 + int(np.argmin(speed[1:])))
+    chosen: list[int] = []
+    for c in candidates:
+        if len(chosen) < want and c not in chosen:
+            chosen.append(c)
+    idx = np.arange(n)
+    while len(chosen) < want:  # farthest from every chosen step (ties: the earliest)
+        gap = np.min(np.abs(idx[:, None] - np.array(chosen)[None, :]), axis=1)
+        chosen.append(int(np.argmax(gap)))
+    return sorted(chosen)
 
 
 def plot_run(result, rm, scenario, config, out_dir: Path, n_frames: int = 6,
@@ -116,7 +136,7 @@ def plot_run(result, rm, scenario, config, out_dir: Path, n_frames: int = 6,
     route = rm.movements[scenario.ego.movement_id]
     written = []
     fig, ax = plt.subplots(figsize=(6, 6))
-    for i in key_frame_indices(len(result.steps), n_frames):
+    for i in key_frame_indices(result.steps, n_frames):
         ax.clear()
         draw_frame(ax, result.steps[i], rm, scenario, route)
         path = out_dir / f"frame_{i:03d}.png"
