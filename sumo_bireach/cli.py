@@ -113,8 +113,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="start over even if DIR holds results of another config")
     sw.add_argument("--no-progress", action="store_true", help="no live progress bar")
     sw.add_argument("--task-timeout", type=_nonneg_float, default=600.0, metavar="SECONDS",
-                    help="wall-clock limit of one run (local executor; default 600, 0: none); "
-                         "a run that exceeds it becomes an error row")
+                    help="wall-clock limit of one run (default 600, 0: none); a run that "
+                         "exceeds it becomes an error row")
     _common(sw)
 
     # report --------------------------------------------------------------------------------

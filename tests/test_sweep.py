@@ -299,3 +299,26 @@ def test_ray_executor_gives_the_local_rows(nets, reference, tmp_path):
         _rows(reference / "runs.csv"))
     assert _without_timing_text(tmp_path / "runs.csv") == _without_timing_text(
         reference / "runs.csv")
+
+
+def test_ray_cancels_a_hung_run_and_goes_on(nets, reference, tmp_path, monkeypatch):
+    import ray
+
+    # Ray's workers inherit the environment of ray.init: they import this module by name
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(
+        [str(TESTS_DIR)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
+    ray.init(num_cpus=2, include_dashboard=False, logging_level="warning")
+    try:
+        hang_p = f"{__name__}:HangOnOne"
+        # the clock runs from submission, so it includes a fresh Ray worker's start (tens of
+        # seconds on a loaded machine): a generous limit
+        res = run_sweep(find_networks([nets / "mini-b"]), [hang_p], 3, 0, tmp_path, Config(),
+                        executor_kind="ray", progress=False, task_timeout_s=60.0)
+    finally:
+        ray.shutdown()
+    rows = _rows(tmp_path / "runs.csv")
+    assert len(rows) == 3 and res.errors == 1
+    (hung,) = [r for r in rows if r["outcome"] == "error"]
+    assert (hung["network"], hung["scenario_index"]) == ("mini-b", "2")
+    assert "Ray task was cancelled" in hung["error"]
+    _assert_others_are_naive_runs(rows, reference)

@@ -366,7 +366,11 @@ class RayExecutor:
 
     name = "ray"
 
-    def __init__(self, config: Config, jobs: int | None = None, address: str | None = None) -> None:
+    def __init__(self, config: Config, jobs: int | None = None, address: str | None = None,
+                 task_timeout_s: float | None = None) -> None:
+        if task_timeout_s is not None and not task_timeout_s > 0:
+            raise InputError(f"--task-timeout must be positive, got {task_timeout_s}")
+        self.task_timeout_s = task_timeout_s
         try:
             import ray
         except ImportError:
@@ -408,19 +412,42 @@ class RayExecutor:
         self.close()
 
     def run(self, tasks: Iterable[Task]) -> Iterator[TaskResult]:
-        """Submit tasks (a bounded number in flight); yield results as they finish."""
+        """Submit tasks (a bounded number in flight); yield results as they finish.
+
+        With a task timeout only as many tasks as there are slots are in flight, so that a task
+        runs from about when it is submitted; one that exceeds the limit is cancelled (its
+        worker process killed) and becomes an error row.
+        """
         ray = self._ray
         pending = collections.deque(tasks)
         inflight: dict[Any, Task] = {}
-        limit = 2 * self._slots
+        submitted: dict[Any, float] = {}
+        limit_s = self.task_timeout_s
+        limit = self._slots if limit_s else 2 * self._slots
         try:
             while pending or inflight:
                 while pending and len(inflight) < limit:
                     task = pending.popleft()
-                    inflight[self._fn.remote(task, self._config_ref)] = task
-                done, _ = ray.wait(list(inflight), num_returns=1)
+                    ref = self._fn.remote(task, self._config_ref)
+                    inflight[ref] = task
+                    submitted[ref] = time.monotonic()
+                timeout = None
+                if limit_s:
+                    timeout = max(min(submitted.values()) + limit_s - time.monotonic(), 0.0)
+                done, _ = ray.wait(list(inflight), num_returns=1, timeout=timeout)
+                if not done:  # a task has taken too long
+                    now = time.monotonic()
+                    for ref in [r for r, t0 in submitted.items() if now - t0 >= limit_s]:
+                        task = inflight.pop(ref)
+                        submitted.pop(ref)
+                        ray.cancel(ref, force=True)
+                        msg = (f"run took longer than --task-timeout {limit_s:g} s; "
+                               f"its Ray task was cancelled")
+                        yield TaskResult(task, failure_row(task, self.config, msg), 0.0)
+                    continue
                 for ref in done:
                     task = inflight.pop(ref)
+                    submitted.pop(ref)
                     try:
                         yield ray.get(ref)
                     except ray.exceptions.RayError as exc:
@@ -437,13 +464,13 @@ def make_executor(kind: str, config: Config, jobs: int | None = None,
                   ray_address: str | None = None, task_timeout_s: float | None = None):
     """The executor for ``--executor``: ``local`` (default ``jobs`` = usable cores) or ``ray``.
 
-    ``task_timeout_s``: the local pool kills a worker whose run takes longer (wall clock) and
-    records that run as an ``error`` row; Ray has no such limit here.
+    ``task_timeout_s``: a run that takes longer (wall clock) has its worker killed (local) or
+    its task cancelled (Ray) and is recorded as an ``error`` row.
     """
     if kind == "local":
         return LocalExecutor(config, jobs or usable_cores(), task_timeout_s)
     if kind == "ray":
-        return RayExecutor(config, jobs, ray_address)
+        return RayExecutor(config, jobs, ray_address, task_timeout_s)
     raise InputError(f"unknown executor {kind!r} (local, ray)")
 
 

@@ -235,7 +235,7 @@ def run_sweep(networks: Sequence[NetworkRef], planners: Sequence[str], scenarios
 
     ``executor`` (from :func:`make_executor`) is used and left open when given; otherwise one is
     made from ``executor_kind``/``jobs``/``ray_address``/``task_timeout_s`` and closed at the end.
-    A run that exceeds ``task_timeout_s`` (local pool only) is an ``error`` row like a crash.
+    A run that exceeds ``task_timeout_s`` is an ``error`` row, like a crash.
     """
     if scenarios < 1:
         raise InputError(f"--scenarios must be at least 1, got {scenarios}")
