@@ -44,7 +44,7 @@ def default_scenario_dir() -> Path:
     return Path(__file__).resolve().parents[2] / "scenarios"
 
 
-def _run(rm, sc, planner: str, cfg: Config, record: bool = False):
+def _run(rm, sc, planner: str, cfg: Config):
     """One episode; its result row with the minimum speed and time stood still added."""
     res = run_episode(rm, sc, planner, cfg, record=True)
     if res.row["outcome"] == "error":
