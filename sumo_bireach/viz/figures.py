@@ -75,7 +75,7 @@ def baseline1(out_dir: Path, config: Config, scenario_dir: Path | None = None,
             raise BireachError(f"Baseline-1 scenario not found: {path}")
         key = path.stem
         rows[key], spread[key] = {}, {}
-        profiles = {}
+        profiles, seed_runs = {}, {}
         for planner in planners:
             sc, rm, cfg = resolve_target(path, 0, 0, config)
             loaded[key] = (sc, rm, cfg)
@@ -83,11 +83,14 @@ def baseline1(out_dir: Path, config: Config, scenario_dir: Path | None = None,
             plot_run(profiles[planner], rm, sc, cfg, out_dir / f"{key}-{planner}",
                      n_frames=n_frames, dpi=dpi)
             spread[key][planner] = [rows[key][planner]]
+            seed_runs[planner] = []
             if planner != "leading-edge":  # the deterministic baseline runs once
                 for k in range(1, seeds + 1):
                     other_seed = dataclasses.replace(sc, index=1000 * sc.index + k)
-                    spread[key][planner].append(_run(rm, other_seed, planner, cfg)[0])
-        _profiles(profiles, out_dir / f"{key}-profiles.png", key, dpi)
+                    row, res = _run(rm, other_seed, planner, cfg)
+                    spread[key][planner].append(row)
+                    seed_runs[planner].append(res)
+        _profiles(profiles, out_dir / f"{key}-profiles.png", key, dpi, seed_runs)
     _table(rows, planners, out_dir)
     _write(out_dir / "baseline1-seeds", seeds_markdown(spread, planners), [
         {"scenario": key, "planner": pl, "run": i, **{c: r[c] for c, _ in METRICS}}
@@ -146,16 +149,26 @@ def arrivals_markdown(scan: dict[float, dict[str, dict]], planners=PLANNERS) -> 
     return "\n".join(lines) + "\n"
 
 
-def _profiles(results: dict, path: Path, title: str, dpi: int) -> None:
+def _series(res) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return (np.array([r.t_s for r in res.steps]), np.array([r.ego.speed_mps for r in res.steps]),
+            np.array([r.command.accel_mps2 for r in res.steps]))
+
+
+def _profiles(results: dict, path: Path, title: str, dpi: int,
+              seed_runs: dict | None = None) -> None:
+    """Speed and acceleration of each planner's committed run; its other seeds' speeds faint."""
     fig, axes = plt.subplots(2, len(results), figsize=(4.2 * len(results), 5.0), sharex=True,
                              squeeze=False)
     for col, (planner, res) in enumerate(results.items()):
-        t = np.array([r.t_s for r in res.steps])
-        v = np.array([r.ego.speed_mps for r in res.steps])
-        a = np.array([r.command.accel_mps2 for r in res.steps])
+        for other in (seed_runs or {}).get(planner, []):
+            t_o, v_o, _ = _series(other)
+            axes[0, col].plot(t_o, v_o, color="tab:blue", alpha=0.2, linewidth=0.8)
+        t, v, a = _series(res)
         axes[0, col].plot(t, v, color="tab:blue")
         axes[0, col].set_ylabel("speed [m/s]")
-        axes[0, col].set_title(f"{planner} ({res.row['outcome']})", fontsize=9)
+        n_more = len((seed_runs or {}).get(planner, []))
+        extra = f"; {n_more} more seeds faint" if n_more else ""
+        axes[0, col].set_title(f"{planner} ({res.row['outcome']}{extra})", fontsize=9)
         axes[1, col].step(t, a, where="post", color="tab:red")
         axes[1, col].axhline(-3.0, color="0.6", linestyle=":", linewidth=0.8)
         axes[1, col].set_ylabel("acceleration [m/s²]")
