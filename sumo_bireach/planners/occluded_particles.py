@@ -235,7 +235,6 @@ class OccludedParticlesPlanner(Planner):
         t = rng.uniform(0.0, ocfg.horizon_s, n)
         s_e, _ = frs_const_accel(s0, v0, a, t, v_max)  # the FRS points x_e(T)
         m = int(np.ceil(ocfg.horizon_s / _CHECK_DT_S)) + 1
-        traj: list[tuple[np.ndarray, np.ndarray]] = []
 
         # phantoms over every occluded stretch of every conflicting movement
         hits = np.zeros(n, dtype=np.int64)
@@ -243,15 +242,18 @@ class OccludedParticlesPlanner(Planner):
         ph_xy = []
         near: dict[int, NearTable] = {}  # per table, looked up only when something is on it
 
+        traj: tuple[np.ndarray, np.ndarray] | None = None  # built on first use
+
         def near_of(i: int) -> NearTable:
-            if not traj:
+            nonlocal traj
+            if traj is None:
                 # the trajectories up to T, sampled at most _CHECK_DT_S apart: "never
                 # overlaps" is tested at every sample (the last one is x_e(T))
                 tau = t[:, None] * np.linspace(0.0, 1.0, m)[None, :]
                 s_traj, _ = frs_const_accel(s0[:, None], v0[:, None], a[:, None], tau, v_max)
-                traj.append((s_traj, tau))
+                traj = (s_traj, tau)
             if i not in near:
-                near[i] = near_table(tables[i], *traj[0])
+                near[i] = near_table(tables[i], *traj)
             return near[i]
 
         for i, tab in enumerate(tables):

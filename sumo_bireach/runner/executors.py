@@ -123,6 +123,13 @@ def execute(task: Task, config: Config) -> TaskResult:
     return TaskResult(task, row, time.process_time() - cpu0)
 
 
+def _checked_timeout(task_timeout_s: float | None) -> float | None:
+    """A task timeout (s) as given (None: no limit); InputError when it is not positive."""
+    if task_timeout_s is not None and not task_timeout_s > 0:
+        raise InputError(f"--task-timeout must be positive, got {task_timeout_s}")
+    return task_timeout_s
+
+
 def _death_message(exitcode: int | None) -> str:
     if exitcode is not None and exitcode < 0:
         try:
@@ -219,10 +226,8 @@ class LocalExecutor:
 
         if jobs < 1:
             raise InputError(f"--jobs must be at least 1, got {jobs}")
-        if task_timeout_s is not None and not task_timeout_s > 0:
-            raise InputError(f"--task-timeout must be positive, got {task_timeout_s}")
         self.config, self.jobs = config, jobs
-        self.task_timeout_s = task_timeout_s
+        self.task_timeout_s = _checked_timeout(task_timeout_s)
         self._ctx = multiprocessing.get_context("spawn")
         self._workers: list[_Worker] = []
         self.restarts = 0
@@ -368,9 +373,7 @@ class RayExecutor:
 
     def __init__(self, config: Config, jobs: int | None = None, address: str | None = None,
                  task_timeout_s: float | None = None) -> None:
-        if task_timeout_s is not None and not task_timeout_s > 0:
-            raise InputError(f"--task-timeout must be positive, got {task_timeout_s}")
-        self.task_timeout_s = task_timeout_s
+        self.task_timeout_s = _checked_timeout(task_timeout_s)
         try:
             import ray
         except ImportError:
