@@ -123,8 +123,9 @@ def table_markdown(rows: Sequence[Mapping[str, str]]) -> str:
     lines = [
         ("| Planner | Median collision rate (%) | Zero-collision intersections "
          "| Mean terminal speed (m/s) | Goal rate (%) | Mean max. deceleration (m/s²) "
-         "| Abrupt brakes per run | Runs | Errors |"),
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+         "| Abrupt brakes per run | Collision rate, all runs (%) "
+         "| Collisions (with a never-observed vehicle) | Runs | Errors |"),
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for planner in planner_order(k[0] for k in by_planner):
         prow = by_planner[(planner,)]
@@ -132,13 +133,15 @@ def table_markdown(rows: Sequence[Mapping[str, str]]) -> str:
         coll = [_stats(g)["collision_rate"] for g in per_net.values()]
         zero = sum(1 for c in coll if c == 0)
         st = _stats(prow)
+        unobserved = round((st["unobserved_collision_rate"] or 0.0) * st["runs"])
         med = statistics.median(coll) if coll else None
         lines.append(
             f"| {planner} | {_fmt(None if med is None else 100 * med, 2)} "
             f"| {zero} out of {len(per_net)} | {_fmt(st['mean_terminal_speed_mps'], 2)} "
             f"| {_fmt(None if st['goal_rate'] is None else 100 * st['goal_rate'], 2)} "
             f"| {_fmt(st['mean_max_decel_mps2'], 2)} | {_fmt(st['mean_abrupt_brakes'], 2)} "
-            f"| {st['runs']} | {st['errors']} |")
+            f"| {_fmt(None if st['collision_rate'] is None else 100 * st['collision_rate'], 2)} "
+            f"| {st['collisions']} ({unobserved}) | {st['runs']} | {st['errors']} |")
     nets = _group(rows, "network")
     per_net_counts = sorted({len({r["scenario_index"] for r in g}) for g in nets.values()})
     scen = (f"{per_net_counts[0]}" if len(per_net_counts) == 1
@@ -147,7 +150,9 @@ def table_markdown(rows: Sequence[Mapping[str, str]]) -> str:
     lines += [
         "",
         ("Collision rate: collisions over all runs of a planner at one intersection; the median "
-         "is taken over intersections. Terminal speed: the ego's speed when the run ended (goal, "
+         "is taken over intersections; the all-runs rate pools every intersection's runs. "
+         "Collisions in brackets: those with a vehicle the ego never observed before the impact. "
+         "Terminal speed: the ego's speed when the run ended (goal, "
          "collision or timeout), averaged over all runs that did not fail."),
         "",
         (f"The baselines {baselines} are reimplementations from the papers' descriptions, not "

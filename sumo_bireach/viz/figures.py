@@ -183,7 +183,7 @@ def _profiles(results: dict, path: Path, title: str, dpi: int,
 
 def _pct(new: float, ref: float) -> str:
     if ref == 0:
-        return "n/a" if new == 0 else "inf"
+        return "n/a" if new == 0 else "n/a (reference is 0)"
     return f"{100.0 * (new - ref) / abs(ref):+.1f}%"
 
 
