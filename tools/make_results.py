@@ -97,6 +97,12 @@ def main(argv: list[str] | None = None) -> int:
     shutil.rmtree(figs, ignore_errors=True)
     _cli("report", str(args.results), "--out", str(figs / "sweep"))
     _cli("figures", "baseline1", "--out", str(figs / "baseline1"))
+    kinds = [sys.executable, str(ROOT / "tools" / "collision_kinds.py"), str(args.results),
+             "--networks", str(ROOT / "networks"), *jobs]
+    print("$ python tools/collision_kinds.py " + " ".join(kinds[2:]), flush=True)
+    subprocess.run(kinds, cwd=ROOT, check=True, stdout=subprocess.DEVNULL)
+    collisions = (args.results / "collisions.md").read_text()
+    shutil.copy(args.results / "collisions.csv", figs / "sweep" / "collisions.csv")
     table = (args.results / "table.md").read_text()
     b1 = (figs / "baseline1" / "baseline1.md").read_text()
     b1_seeds = (figs / "baseline1" / "baseline1-seeds.md").read_text()
@@ -139,6 +145,16 @@ The paper's numbers (74 intersections x 1000 scenarios):
 | planner | median collision rate | zero-collision intersections |
 |---|---:|---:|
 {paper}
+### How the planners collide
+
+Every collision of the sweep rerun with a trace (`tools/collision_kinds.py`; the reruns end in
+the same collisions, and `docs/figures/sweep/collisions.csv` lists them). The kind is read from
+the two vehicles just before the impact: headings within 45° and the other behind the ego is
+"hit from behind" (the other vehicles never react to the ego, SPEC §3); any other angle is
+"crossing". "First seen": how long before the impact, and from how far, the ego first observed
+the vehicle it collided with.
+
+{collisions}
 ## Baseline 1: the two recreated scenarios of Orzechowski et al.
 
 {b1}
