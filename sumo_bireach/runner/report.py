@@ -77,6 +77,7 @@ def _stats(rows: Sequence[Mapping[str, str]]) -> dict[str, float | int | None]:
         **{f"{o}_rate": counts[o] / n if n else None for o in OUTCOMES},
         "collisions": counts["collision"],
         "errors": counts["error"],
+        "unobserved_collisions": unobserved,
         "unobserved_collision_rate": unobserved / n if n else None,
         "mean_terminal_speed_mps": _mean(_floats(ok, "terminal_speed_mps")),
         "mean_time_to_goal_s": _mean(_floats([r for r in rows if r["outcome"] == "goal"],
@@ -133,7 +134,6 @@ def table_markdown(rows: Sequence[Mapping[str, str]]) -> str:
         coll = [_stats(g)["collision_rate"] for g in per_net.values()]
         zero = sum(1 for c in coll if c == 0)
         st = _stats(prow)
-        unobserved = round((st["unobserved_collision_rate"] or 0.0) * st["runs"])
         med = statistics.median(coll) if coll else None
         lines.append(
             f"| {planner} | {_fmt(None if med is None else 100 * med, 2)} "
@@ -141,7 +141,8 @@ def table_markdown(rows: Sequence[Mapping[str, str]]) -> str:
             f"| {_fmt(None if st['goal_rate'] is None else 100 * st['goal_rate'], 2)} "
             f"| {_fmt(st['mean_max_decel_mps2'], 2)} | {_fmt(st['mean_abrupt_brakes'], 2)} "
             f"| {_fmt(None if st['collision_rate'] is None else 100 * st['collision_rate'], 2)} "
-            f"| {st['collisions']} ({unobserved}) | {st['runs']} | {st['errors']} |")
+            f"| {st['collisions']} ({st['unobserved_collisions']}) | {st['runs']} "
+            f"| {st['errors']} |")
     nets = _group(rows, "network")
     per_net_counts = sorted({len({r["scenario_index"] for r in g}) for g in nets.values()})
     scen = (f"{per_net_counts[0]}" if len(per_net_counts) == 1
