@@ -19,14 +19,14 @@ from concurrent.futures import ProcessPoolExecutor
 from functools import partial
 from pathlib import Path
 
-from sumo_bireach.config import load_config
+from sumo_bireach.config import Config, load_config
 from sumo_bireach.runner.collisions import CollisionFacts, collision_facts, facts_markdown
 from sumo_bireach.runner.report import planner_order
 from sumo_bireach.runner.results import atomic_write_text, read_rows
 
 
-def _one(row: dict[str, str], networks: Path, config_path: Path) -> CollisionFacts:
-    return collision_facts(networks / row["network"], row, load_config(config_path))
+def _one(row: dict[str, str], networks: Path, config: Config) -> CollisionFacts:
+    return collision_facts(networks / row["network"], row, config)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -35,9 +35,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--networks", type=Path, default=Path("networks"))
     ap.add_argument("--jobs", type=int, default=2)
     args = ap.parse_args(argv)
-    rows = [r for r in read_rows(args.results / "runs.csv") if r["outcome"] == "collision"]
-    planners = planner_order({r["planner"] for r in read_rows(args.results / "runs.csv")})
-    work = partial(_one, networks=args.networks, config_path=args.results / "config.toml")
+    runs = read_rows(args.results / "runs.csv")
+    rows = [r for r in runs if r["outcome"] == "collision"]
+    planners = planner_order({r["planner"] for r in runs})
+    work = partial(_one, networks=args.networks, config=load_config(args.results / "config.toml"))
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
         facts = list(pool.map(work, rows, chunksize=4))
     md = facts_markdown(facts, planners)

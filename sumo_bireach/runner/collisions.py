@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..config import Config
-from ..network import load_roadmap
+from ..network import cached_roadmap
 from ..scenario import generate_scenario
 from .episode import run_episode
 
@@ -60,7 +60,7 @@ def collision_facts(network_dir: Path, row: Mapping[str, str], config: Config) -
         ValueError: the rerun does not end in the same collision (the code or config differ
             from the sweep's).
     """
-    rm = load_roadmap(network_dir, config.world)
+    rm = cached_roadmap(network_dir, config.world)  # a sweep has many collisions per network
     sc = generate_scenario(rm, int(row["root_seed"]), int(row["scenario_index"]), config)
     res = run_episode(rm, sc, row["planner"], config, record=True)
     other = row["collision_other"]
