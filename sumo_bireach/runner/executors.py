@@ -423,34 +423,30 @@ class RayExecutor:
         """
         ray = self._ray
         pending = collections.deque(tasks)
-        inflight: dict[Any, Task] = {}
-        submitted: dict[Any, float] = {}
+        inflight: dict[Any, tuple[Task, float]] = {}  # ref -> (task, when it was submitted)
         limit_s = self.task_timeout_s
         limit = self._slots if limit_s else 2 * self._slots
         try:
             while pending or inflight:
                 while pending and len(inflight) < limit:
                     task = pending.popleft()
-                    ref = self._fn.remote(task, self._config_ref)
-                    inflight[ref] = task
-                    submitted[ref] = time.monotonic()
+                    inflight[self._fn.remote(task, self._config_ref)] = (task, time.monotonic())
                 timeout = None
                 if limit_s:
-                    timeout = max(min(submitted.values()) + limit_s - time.monotonic(), 0.0)
+                    oldest = min(t0 for _, t0 in inflight.values())
+                    timeout = max(oldest + limit_s - time.monotonic(), 0.0)
                 done, _ = ray.wait(list(inflight), num_returns=1, timeout=timeout)
                 if not done:  # a task has taken too long
                     now = time.monotonic()
-                    for ref in [r for r, t0 in submitted.items() if now - t0 >= limit_s]:
-                        task = inflight.pop(ref)
-                        submitted.pop(ref)
+                    for ref in [r for r, (_, t0) in inflight.items() if now - t0 >= limit_s]:
+                        task, _ = inflight.pop(ref)
                         ray.cancel(ref, force=True)
                         msg = (f"run took longer than --task-timeout {limit_s:g} s; "
                                f"its Ray task was cancelled")
                         yield TaskResult(task, failure_row(task, self.config, msg), 0.0)
                     continue
                 for ref in done:
-                    task = inflight.pop(ref)
-                    submitted.pop(ref)
+                    task, _ = inflight.pop(ref)
                     try:
                         yield ray.get(ref)
                     except ray.exceptions.RayError as exc:
