@@ -160,14 +160,14 @@ def _profiles(results: dict, path: Path, title: str, dpi: int,
     fig, axes = plt.subplots(2, len(results), figsize=(4.2 * len(results), 5.0), sharex=True,
                              squeeze=False)
     for col, (planner, res) in enumerate(results.items()):
-        for other in (seed_runs or {}).get(planner, []):
+        others = (seed_runs or {}).get(planner, [])
+        for other in others:
             t_o, v_o, _ = _series(other)
             axes[0, col].plot(t_o, v_o, color="tab:blue", alpha=0.2, linewidth=0.8)
         t, v, a = _series(res)
         axes[0, col].plot(t, v, color="tab:blue")
         axes[0, col].set_ylabel("speed [m/s]")
-        n_more = len((seed_runs or {}).get(planner, []))
-        extra = f"; {n_more} more seeds faint" if n_more else ""
+        extra = f"; {len(others)} more seeds faint" if others else ""
         axes[0, col].set_title(f"{planner} ({res.row['outcome']}{extra})", fontsize=9)
         axes[1, col].step(t, a, where="post", color="tab:red")
         axes[1, col].axhline(-3.0, color="0.6", linestyle=":", linewidth=0.8)
