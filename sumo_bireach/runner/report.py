@@ -59,6 +59,11 @@ def _fmt(x: float | None, digits: int = 6) -> str:
     return "" if x is None else f"{x:.{digits}f}"
 
 
+def _pct(x: float | None) -> str:
+    """A rate in [0, 1] as a percentage with 2 decimals ("" for none)."""
+    return _fmt(None if x is None else 100.0 * x, 2)
+
+
 def _group(rows: Iterable[Mapping[str, str]], *cols: str) -> dict[tuple, list[Mapping[str, str]]]:
     groups: dict[tuple, list[Mapping[str, str]]] = defaultdict(list)
     for r in rows:
@@ -136,11 +141,11 @@ def table_markdown(rows: Sequence[Mapping[str, str]]) -> str:
         st = _stats(prow)
         med = statistics.median(coll) if coll else None
         lines.append(
-            f"| {planner} | {_fmt(None if med is None else 100 * med, 2)} "
+            f"| {planner} | {_pct(med)} "
             f"| {zero} out of {len(per_net)} | {_fmt(st['mean_terminal_speed_mps'], 2)} "
-            f"| {_fmt(None if st['goal_rate'] is None else 100 * st['goal_rate'], 2)} "
+            f"| {_pct(st['goal_rate'])} "
             f"| {_fmt(st['mean_max_decel_mps2'], 2)} | {_fmt(st['mean_abrupt_brakes'], 2)} "
-            f"| {_fmt(None if st['collision_rate'] is None else 100 * st['collision_rate'], 2)} "
+            f"| {_pct(st['collision_rate'])} "
             f"| {st['collisions']} ({st['unobserved_collisions']}) | {st['runs']} "
             f"| {st['errors']} |")
     nets = _group(rows, "network")
