@@ -132,6 +132,12 @@ def build_parser() -> argparse.ArgumentParser:
     bp.add_argument("--calls", type=int, default=200, help="timed calls per case (default 200)")
     bp.add_argument("--json", action="store_true")
     _common(bp)
+    bf = bsub.add_parser("feasibility",
+                         help="time of the exact oracle's search per scenario")
+    bf.add_argument("--scenarios", type=int, default=2,
+                    help="scenarios per committed network (default 2)")
+    bf.add_argument("--json", action="store_true")
+    _common(bf)
     bs = bsub.add_parser("sweep", help="simulations per second of a fixed small sweep")
     bs.add_argument("--planners", type=_csv_list, default=None)
     bs.add_argument("--json", action="store_true")

@@ -253,17 +253,26 @@ class NaiveConfig:
 
 @dataclass(frozen=True)
 class OracleConfig:
-    """The oracle reference: true states of every vehicle, forward check of held accelerations."""
+    """The exact oracle (SPEC §7): the soonest collision-free speed profile, knowing the future.
 
-    horizon_s: float = 12.0
-    margin_m: float = 0.3
-    n_candidates: int = 18
+    ``n_actions`` accelerations evenly over [a_min, a_max] are held for one step each; states are
+    thinned to one per ``bin_d_m`` x ``bin_v_mps`` bin (the plan's states stay exact); blocked
+    centre positions are resolved in cells of ``cell_m``; others' footprints are inflated by
+    ``margin_m`` on every side (SUMO's positions agree with the model to about a millimetre).
+    """
+
+    margin_m: float = 0.05
+    n_actions: int = 18
+    cell_m: float = 0.05
+    bin_d_m: float = 0.25
+    bin_v_mps: float = 0.25
 
     def __post_init__(self) -> None:
-        _positive(self, "oracle", "horizon_s")
         _nonneg(self, "oracle", "margin_m")
-        _check(isinstance(self.n_candidates, int) and self.n_candidates >= 2,
-               "oracle.n_candidates", "must be an integer >= 2")
+        _positive(self, "oracle", "cell_m", "bin_d_m", "bin_v_mps")
+        _check(isinstance(self.n_actions, int) and self.n_actions >= 2,
+               "oracle.n_actions", "must be an integer >= 2")
+        _check(self.cell_m <= 0.5, "oracle.cell_m", f"must be at most 0.5 m, got {self.cell_m}")
 
 
 @dataclass(frozen=True)

@@ -65,10 +65,48 @@ class Movement:
     path: CurvePath
     stop_s: float
     exit_s: float
+    # SUMO's route distance (lane-position units, summed over the lanes) at each lane's start;
+    # empty: SUMO's units are the path's (a hand-made movement)
+    sumo_offsets: dict[str, float] = field(default_factory=dict)
 
     @property
     def length(self) -> float:
         return self.path.length
+
+    @functools.cached_property
+    def _sumo_table(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if not self.sumo_offsets:
+            return np.zeros(1), np.zeros(1), np.ones(1)
+        lanes = self.lanes
+        return (np.array([self.lane_offsets[lid] for lid in lanes]),
+                np.array([self.sumo_offsets[lid] for lid in lanes]),
+                np.array([self.lane_scales[lid] for lid in lanes]))
+
+    def sumo_distance(self, s: np.ndarray | float) -> np.ndarray:
+        """SUMO's distance along the route (lane-position units) at arc length(s) ``s`` (m).
+
+        SUMO moves a vehicle by its speed in lane-position units, which differ from the shape's
+        metres where netconvert stretched a lane (``Lane.scale``): exact kinematics along a
+        movement run in these units and convert with :meth:`s_of_sumo_distance`.
+        """
+        geo, sumo, scale = self._sumo_table
+        s = np.asarray(s, dtype=float)
+        i = np.clip(np.searchsorted(geo, s, side="right") - 1, 0, len(geo) - 1)
+        return sumo[i] + (s - geo[i]) / scale[i]
+
+    def s_of_sumo_distance(self, d: np.ndarray | float) -> np.ndarray:
+        """Arc length (m) on the path of SUMO route distance(s) ``d`` (the inverse of
+        :meth:`sumo_distance`)."""
+        geo, sumo, scale = self._sumo_table
+        d = np.asarray(d, dtype=float)
+        i = np.clip(np.searchsorted(sumo, d, side="right") - 1, 0, len(sumo) - 1)
+        return geo[i] + (d - sumo[i]) * scale[i]
+
+    @functools.cached_property
+    def sumo_length(self) -> float:
+        """SUMO's length of the whole route (lane-position units): a vehicle leaves the network
+        once its front passes it."""
+        return float(self.sumo_distance(self.length))
 
     def s_of(self, lane_id: str, lane_pos_m: float) -> float | None:
         """Arc length on this movement of a position given as (lane, position on lane)."""
@@ -352,12 +390,17 @@ def _make_movement(net, lane_of, conn) -> Movement | None:
     edges = tuple(dict.fromkeys(sl.getEdge().getID() for sl in chain
                                 if not sl.getID().startswith(":")))
     stop_s = offsets[fl.getID()] + lane_of(fl).path.length
+    sumo_offsets: dict[str, float] = {}
+    d = 0.0
+    for sl in chain:
+        sumo_offsets[sl.getID()] = d
+        d += lane_of(sl).sumo_length_m
     return Movement(movement_id=f"{fl.getID()}>{tl.getID()}", from_edge=fl.getEdge().getID(),
                     to_edge=tl.getEdge().getID(), direction=DIRECTIONS[conn.getDirection()],
                     lanes=tuple(offsets), lane_offsets=offsets,
                     lane_scales={lid: lanes_scale(lane_of, sl) for lid, sl in
                                  ((s_.getID(), s_) for s_ in chain)}, edges=edges, path=path,
-                    stop_s=stop_s, exit_s=offsets[tl.getID()])
+                    stop_s=stop_s, exit_s=offsets[tl.getID()], sumo_offsets=sumo_offsets)
 
 
 def lanes_scale(lane_of, sl) -> float:

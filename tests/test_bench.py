@@ -36,3 +36,14 @@ def test_bench_planners_json_has_light_and_heavy_cases(capsys, monkeypatch):
                                                        rel=1e-2)
     # the heavy case hides more of the conflicting lanes within sensor range than the light one
     assert heavy["hidden_in_range_m"] > light["hidden_in_range_m"]
+
+
+def test_bench_feasibility_reports_search_and_baseline_times(capsys, monkeypatch):
+    monkeypatch.setattr(bench, "NETWORKS_ROOT", ROOT / "networks" / "synthetic")
+    args = argparse.Namespace(bench_command="feasibility", scenarios=3, json=True)
+    assert bench_command(args, Config()) == 0
+    rec = json.loads(capsys.readouterr().out)
+    assert rec["networks"] == 1 and rec["scenarios"] == 3 and 0 <= rec["feasible"] <= 3
+    assert 0 < rec["search_median_ms"] <= rec["search_p95_ms"] <= rec["search_max_ms"]
+    assert rec["ratio_search_to_sim"] == pytest.approx(
+        rec["search_median_ms"] / rec["naive_sim_median_ms"], rel=0.02)

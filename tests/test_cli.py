@@ -38,8 +38,11 @@ def test_run_json_trace_and_plot(synthetic_dir, tmp_path):
     assert len(rows) == row["steps"]
     assert {"t_s", "ego_s_m", "speed_mps", "accel_mps2", "command_accel_mps2", "observed",
             "planner_ms"} <= set(rows[0])
-    pngs = sorted((tmp_path / "plots").glob("*.png"))
+    pngs = sorted((tmp_path / "plots").glob("frame_*.png"))
     assert len(pngs) == 2 and all(f.stat().st_size > 5000 for f in pngs)
+    # beside the frames, the oracle's plan in the s-t plane with this run drawn over it
+    assert (tmp_path / "plots" / "plan_st.png").stat().st_size > 5000
+    assert row["feasible"] in ("true", "false")
 
 
 def test_scenario_file_reruns_the_same_scenario(synthetic_dir, tmp_path):

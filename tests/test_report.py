@@ -135,8 +135,11 @@ def _rows_three_networks() -> list[dict[str, str]]:
     for net, outs in outcomes.items():
         for i, o in enumerate(outs):
             seen = {"collision_other_observed": "true"} if (net, i) == ("C", 0) else {}
-            rows.append(_row(net, i, "bireach", o, terminal_speed_mps=float(i + 1), **seen))
-            rows.append(_row(net, i, "naive", "error" if (net, i) == ("A", 0) else "goal"))
+            feas = "false" if (net, i) == ("C", 1) else "true"  # no plan avoids C #1
+            rows.append(_row(net, i, "bireach", o, terminal_speed_mps=float(i + 1),
+                             feasible=feas, **seen))
+            rows.append(_row(net, i, "naive", "error" if (net, i) == ("A", 0) else "goal",
+                             feasible=feas))
     return _text_rows(rows)
 
 
@@ -162,9 +165,10 @@ def test_table_is_the_papers_form():
     # median of 25 %, 0 %, 50 % is 25 %; only B had no collision
     assert bireach.startswith("| bireach | 25.00 | 1 out of 3 | 2.50 | 66.67 |")
     assert naive.startswith("| naive | 0.00 | 3 out of 3 | 9.00 | 91.67 |")
-    # 3 of bireach's 12 runs collided, 2 with a never-observed vehicle; naive had none
-    assert bireach.endswith("| 25.00 | 3 (2) | 12 | 0 |")
-    assert naive.endswith("| 0.00 | 0 (0) | 12 | 1 |")
+    # 3 of bireach's 12 runs collided, 2 with a never-observed vehicle, 2 avoidably (C #1 is
+    # infeasible); naive had none
+    assert bireach.endswith("| 25.00 | 16.67 | 3 (2) | 1 | 12 | 0 |")
+    assert naive.endswith("| 0.00 | 0.00 | 0 (0) | 1 | 12 | 1 |")
     assert lines.index(bireach) < lines.index(naive)
     assert "not the authors' code" in table
     assert "config hash: abc123abc123" in table and "SUMO 1.28.0" in table

@@ -101,3 +101,27 @@ def pairwise_overlap(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     pb = np.einsum("kcd,kad->kac", b, axes)
     sep = (pa.max(-1) <= pb.min(-1) + 1e-9) | (pb.max(-1) <= pa.min(-1) + 1e-9)
     return ~sep.any(axis=1)
+
+
+def rect_pairs_overlap(center_a: np.ndarray, heading_a: np.ndarray, length_a: ArrayLike,
+                       width_a: ArrayLike, center_b: np.ndarray, heading_b: np.ndarray,
+                       length_b: ArrayLike, width_b: ArrayLike) -> np.ndarray:
+    """Strict overlap of rectangles a[k] and b[k], pair by pair, given as centre (K, 2),
+    heading (K,), length and width: the separating-axis test of :func:`pairwise_overlap` in
+    closed form (the four edge normals, each rectangle's half-extent along them), about ten
+    times cheaper for many pairs. Touching (within 1e-9 m) is not overlap.
+    """
+    d = np.asarray(center_b, dtype=float) - np.asarray(center_a, dtype=float)
+    ca, sa = np.cos(heading_a), np.sin(heading_a)
+    cb, sb = np.cos(heading_b), np.sin(heading_b)
+    la, wa = 0.5 * np.asarray(length_a, dtype=float), 0.5 * np.asarray(width_a, dtype=float)
+    lb, wb = 0.5 * np.asarray(length_b, dtype=float), 0.5 * np.asarray(width_b, dtype=float)
+    # |u_a·u_b| and |u_a·v_b| (= |v_a·u_b|, = |v_a·v_b|): the cosines between the axes
+    c = np.abs(ca * cb + sa * sb)
+    s = np.abs(sa * cb - ca * sb)
+    dx, dy = d[..., 0], d[..., 1]
+    sep = np.abs(dx * ca + dy * sa) >= la + lb * c + wb * s - _OVERLAP_TOL_M  # along u_a
+    sep |= np.abs(-dx * sa + dy * ca) >= wa + lb * s + wb * c - _OVERLAP_TOL_M  # along v_a
+    sep |= np.abs(dx * cb + dy * sb) >= lb + la * c + wa * s - _OVERLAP_TOL_M  # along u_b
+    sep |= np.abs(-dx * sb + dy * cb) >= wb + la * s + wa * c - _OVERLAP_TOL_M  # along v_b
+    return ~sep

@@ -54,14 +54,22 @@ class VehicleObs:
 
 @dataclass(frozen=True)
 class TrueVehicle:
-    """Hidden truth about another vehicle (only for ``uses_oracle`` planners)."""
+    """Hidden truth about another vehicle of the scenario (only for ``uses_oracle`` planners).
+
+    Others keep their speed exactly along a known movement (SPEC §3), so this is their whole
+    future: the front is at ``depart_front_s_m`` on the movement at scenario time ``depart_s``
+    and moves on at ``speed_mps``. ``s_m`` is the footprint centre's arc length now, or None
+    while the vehicle has not departed or has left the network.
+    """
 
     vehicle_id: str
     movement_id: str
-    s_m: float  # footprint centre's arc length on its movement
+    s_m: float | None
     speed_mps: float
     length_m: float
     width_m: float
+    depart_s: float = 0.0
+    depart_front_s_m: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -76,6 +84,7 @@ class Observation:
     visibility: Visibility
     observed: tuple[VehicleObs, ...]
     truth: tuple[TrueVehicle, ...] | None = None
+    goal_front_s_m: float | None = None  # where the ego's front must get to on its route
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,6 @@ from .desired import desired_accel
 from .lane_visibility import path_visibility
 from .naive import candidate_zones
 from .occluded_particles import OverlapTable, overlap_tables
-from .oracle import held_then_brake
 from .particles import frs_const_accel
 
 # Paths closer than this (m) run along the same lane: the zone is a merge, not a crossing.
@@ -174,6 +173,18 @@ def admissible(s0: float, v0: float, cands: np.ndarray, gates: list[Gate] | tupl
             bad |= np.any(live & (o[1:] >= lo_p) & (o[:-1] <= hi_p), axis=-1)
         ok &= ~bad
     return ok.any(axis=0)
+
+
+def held_then_brake(s0: float, v0: float, a: np.ndarray, hold_s: float, a_brake: float,
+                    t: np.ndarray, v_max: float) -> np.ndarray:
+    """Centre arc lengths (C, T): accel a for hold_s, then a_brake to a stop, speed in [0, v_max].
+    """
+    a = np.asarray(a, dtype=float)[:, None]
+    t = np.asarray(t, dtype=float)[None, :]
+    s_hold, v_hold = frs_const_accel(s0, v0, a, hold_s, v_max)
+    s1, _ = frs_const_accel(s0, v0, a, np.minimum(t, hold_s), v_max)
+    s2, _ = frs_const_accel(s_hold, v_hold, a_brake, np.maximum(t - hold_s, 0.0), v_max)
+    return np.where(t <= hold_s, s1, s2)
 
 
 def leader_safe(s0: float, v0: float, cands: np.ndarray, leaders: list[tuple[float, float, float]],

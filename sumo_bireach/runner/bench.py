@@ -19,7 +19,8 @@ warm-up (a fresh planner per case, the same observation every call, so the parti
 run in their steady state), the median CPU time per call (``median_cpu_ms``, the calling
 thread's, which a loaded machine inflates less) and the heavy/light ratio of the medians.
 Deterministic planners report particles = 0 once.
-``bench sweep`` lives in :mod:`.bench_sweep`.
+``bench feasibility`` times the exact oracle's search per scenario
+(:func:`run_bench_feasibility`); ``bench sweep`` lives in :mod:`.bench_sweep`.
 """
 
 from __future__ import annotations
@@ -203,6 +204,10 @@ def bench_command(args, cfg: Config) -> int:
         from .bench_sweep import bench_sweep_command
 
         return bench_sweep_command(args, cfg)
+    if args.bench_command == "feasibility":
+        rec = run_bench_feasibility(cfg, int(args.scenarios))
+        print(json.dumps(rec) if args.json else format_bench_feasibility(rec))
+        return 0
     records = run_bench(cfg, args.planners, list(args.particles), int(args.calls))
     if args.json:
         print(json.dumps(records))
@@ -211,3 +216,54 @@ def bench_command(args, cfg: Config) -> int:
         nets = sorted({(r["case"], r["network"]) for r in records})
         print("cases: " + "; ".join(f"{c} = {n}" for c, n in nets))
     return 0
+
+
+FEASIBILITY_TARGET_MS = 500.0
+
+
+def run_bench_feasibility(cfg: Config, scenarios: int, root: Path | None = None) -> dict:
+    """The feasibility search (the exact oracle's plan) on every network under ``root`` x
+    ``scenarios`` scenarios of root seed 0: per-scenario wall time (ms), and beside it, as the
+    baseline measured in the same run, one SUMO simulation of the same scenario driven by
+    ``naive`` (the cost of simulating it once)."""
+    from ..scenario import generate_scenario
+    from .feasibility import scenario_plan
+    from .sweep import find_networks
+
+    if scenarios < 1:
+        raise BireachError("bench feasibility: --scenarios must be at least 1")
+    nets = find_networks([NETWORKS_ROOT if root is None else Path(root)])
+    search_ms, sim_ms, feasible = [], [], 0
+    for ref in nets:
+        rm = load_roadmap(ref.path, cfg.world)
+        for i in range(scenarios):
+            sc = generate_scenario(rm, 0, i, cfg)
+            if not search_ms:
+                scenario_plan(rm, sc, cfg)  # warm-up: imports and caches
+            t0 = time.perf_counter()
+            plan = scenario_plan(rm, sc, cfg)
+            search_ms.append((time.perf_counter() - t0) * 1e3)
+            feasible += plan.feasible
+            t0 = time.perf_counter()
+            run_episode(rm, sc, "naive", cfg)
+            sim_ms.append((time.perf_counter() - t0) * 1e3)
+    s, b = np.asarray(search_ms), np.asarray(sim_ms)
+    return {"networks": len(nets), "scenarios": len(s), "feasible": int(feasible),
+            "search_median_ms": round(float(np.median(s)), 2),
+            "search_p95_ms": round(float(np.percentile(s, 95)), 2),
+            "search_max_ms": round(float(s.max()), 2),
+            "naive_sim_median_ms": round(float(np.median(b)), 2),
+            "ratio_search_to_sim": round(float(np.median(s) / np.median(b)), 3),
+            "target_median_ms": FEASIBILITY_TARGET_MS}
+
+
+def format_bench_feasibility(r: dict) -> str:
+    ok = "meets" if r["search_median_ms"] <= r["target_median_ms"] else "MISSES"
+    return "\n".join([
+        f"bench feasibility: {r['scenarios']} scenarios ({r['networks']} networks), "
+        f"{r['feasible']} feasible",
+        f"search per scenario: median {r['search_median_ms']:.1f} ms, p95 "
+        f"{r['search_p95_ms']:.1f} ms, max {r['search_max_ms']:.1f} ms",
+        f"baseline, one naive SUMO simulation of the same scenario: median "
+        f"{r['naive_sim_median_ms']:.1f} ms (search / simulation: {r['ratio_search_to_sim']:.2f})",
+        f"target: median <= {r['target_median_ms']:.0f} ms ({ok})"])

@@ -34,7 +34,7 @@ ABRUPT_BRAKE_MPS2 = 3.0
 # The columns of runs.csv (SPEC §8), in order. Timing columns end in _ms or start with wall_.
 RESULT_COLUMNS = (
     "network", "scenario_index", "root_seed", "planner", "ego_movement", "ego_direction",
-    "n_others", "outcome", "time_to_goal_s", "sim_time_s", "terminal_speed_mps",
+    "n_others", "feasible", "outcome", "time_to_goal_s", "sim_time_s", "terminal_speed_mps",
     "max_decel_mps2", "abrupt_brakes", "max_jerk_mps3", "min_distance_m", "collision_other",
     "collision_other_observed", "collision_time_s", "error", "steps", "planner_mean_ms",
     "planner_p95_ms", "wall_time_s", "sumo_version", "package_version", "config_hash",
@@ -134,6 +134,21 @@ def _s_on(mv, st: VehicleState) -> float:
     return float(s)
 
 
+def scenario_truth(scenario: Scenario, config: Config, snap: WorldSnapshot | None = None,
+                   others_mv: dict | None = None) -> tuple[TrueVehicle, ...]:
+    """Every other vehicle of the scenario with its known future (for ``uses_oracle`` planners
+    and the feasibility search); ``s_m`` from the snapshot when one is given."""
+    now = {o.vehicle_id: o for o in snap.others} if snap is not None else {}
+    out = []
+    for o in scenario.others:
+        st = now.get(o.vehicle_id)
+        s_now = _s_on(others_mv[o.vehicle_id], st) if st is not None and others_mv else None
+        out.append(TrueVehicle(o.vehicle_id, o.movement_id, s_now, o.speed_mps,
+                               config.traffic.length_m, config.traffic.width_m, o.depart_s,
+                               o.depart_front_s_m))
+    return tuple(out)
+
+
 def base_row(scenario: Scenario, planner: str, rm: RoadMap, config: Config) -> dict[str, Any]:
     route = rm.movements.get(scenario.ego.movement_id)
     return {
@@ -157,20 +172,24 @@ def error_row(scenario: Scenario, planner: str, rm: RoadMap, config: Config,
 
 def run_episode(rm: RoadMap, scenario: Scenario, planner_name: str, config: Config,
                 record: bool = False,
-                planner_factory: Callable[..., Any] | None = None) -> EpisodeResult:
+                planner_factory: Callable[..., Any] | None = None,
+                feasible: str = "") -> EpisodeResult:
     """Simulate one scenario with one planner. Never raises for a failing run: the row says
-    ``error`` and keeps the message (the traceback's last line)."""
+    ``error`` and keeps the message (the traceback's last line). ``feasible`` is the scenario's
+    verdict (see :mod:`~sumo_bireach.runner.feasibility`), copied into the row."""
     wall0 = time.perf_counter()
     try:
         validate_scenario(scenario, rm)
         cls = planner_factory or planner_class(planner_name)
-        return _run(rm, scenario, planner_name, cls, config, record, wall0)
+        result = _run(rm, scenario, planner_name, cls, config, record, wall0)
     except Exception as exc:  # one failing run must never kill a sweep
         msg = str(exc) if isinstance(exc, BireachError) else \
             f"{type(exc).__name__}: {exc} [{traceback.extract_tb(exc.__traceback__)[-1].name}]"
         row = error_row(scenario, planner_name, rm, config, msg)
         row["wall_time_s"] = round(time.perf_counter() - wall0, 4)
-        return EpisodeResult(row)
+        result = EpisodeResult(row)
+    result.row["feasible"] = feasible
+    return result
 
 
 def _run(rm, scenario, planner_name, cls, config: Config, record, wall0) -> EpisodeResult:
@@ -222,14 +241,11 @@ def _run(rm, scenario, planner_name, cls, config: Config, record, wall0) -> Epis
                                         o.lane_id, o.lane_pos_m, o.length_m, o.width_m)
                              for o, seen in zip(snap.others, vis.observed, strict=True) if seen)
             observed_ever.update(o.vehicle_id for o in observed)
-            truth = None
-            if uses_oracle:
-                truth = tuple(TrueVehicle(o.vehicle_id, others_mv[o.vehicle_id].movement_id,
-                                          _s_on(others_mv[o.vehicle_id], o), o.speed_mps,
-                                          o.length_m, o.width_m) for o in snap.others)
+            truth = scenario_truth(scenario, config, snap, others_mv) if uses_oracle else None
             ego_obs = _ego_obs(ego_st, s_e, accel)
             obs = Observation(t_s=t, step_s=dt, ego=ego_obs, route=route, roadmap=rm,
-                              visibility=vis, observed=observed, truth=truth)
+                              visibility=vis, observed=observed, truth=truth,
+                              goal_front_s_m=scenario.ego.goal_front_s_m)
             cmd = planner.plan(obs)
             v_cmd = min(max(ego_st.speed_mps + cmd.accel_mps2 * dt, 0.0),
                         config.ego.speed_max_mps)

@@ -35,17 +35,26 @@ _THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
 
 @dataclass(frozen=True)
 class Task:
-    """One run: a scenario of a network, faced by one planner."""
+    """One run: a scenario of a network, faced by one planner; or, with ``planner`` empty
+    (:data:`FEASIBILITY`), the scenario's feasibility search."""
 
     network: str  # the network's name (from meta.json), part of the scenario's seed
     network_path: str
     index: int
     planner: str  # a registry name, or "module:Class" for a planner outside the registry
     root_seed: int
+    feasible: str = ""  # the scenario's verdict, copied into the run's row
 
     @property
     def key(self) -> tuple[str, int, str]:
         return self.network, self.index, self.planner
+
+    @property
+    def is_feasibility(self) -> bool:
+        return self.planner == FEASIBILITY
+
+
+FEASIBILITY = ""  # the planner field of a feasibility task
 
 
 @dataclass(frozen=True)
@@ -82,15 +91,19 @@ def bare_error_row(task: Task, config: Config, message: str) -> dict[str, Any]:
 
     row: dict[str, Any] = {c: "" for c in RESULT_COLUMNS}
     row.update(network=task.network, scenario_index=task.index, root_seed=task.root_seed,
-               planner=task.planner, outcome="error", error=message.replace("\n", " ")[:500],
-               steps=0, sumo_version=sumo_version(), package_version=__version__,
-               config_hash=config.hash())
+               planner=task.planner, feasible=task.feasible, outcome="error",
+               error=message.replace("\n", " ")[:500], steps=0, sumo_version=sumo_version(),
+               package_version=__version__, config_hash=config.hash())
     return row
 
 
 def failure_row(task: Task, config: Config, message: str) -> dict[str, Any]:
     """An error row for a task that failed outside :func:`run_episode` (e.g. its worker died),
     with the scenario's own columns filled in where the scenario can be rebuilt."""
+    if task.is_feasibility:
+        from .feasibility import feasibility_row
+
+        return feasibility_row(task.network, task.index, task.root_seed, config, error=message)
     try:
         from ..network import cached_roadmap
         from ..scenario import generate_scenario
@@ -98,7 +111,9 @@ def failure_row(task: Task, config: Config, message: str) -> dict[str, Any]:
 
         rm = cached_roadmap(task.network_path, config.world)
         sc = generate_scenario(rm, task.root_seed, task.index, config)
-        return error_row(sc, task.planner, rm, config, message)
+        row = error_row(sc, task.planner, rm, config, message)
+        row["feasible"] = task.feasible
+        return row
     except Exception:  # noqa: BLE001 - any failure here still needs its row
         return bare_error_row(task, config, message)
 
@@ -111,15 +126,23 @@ def execute(task: Task, config: Config) -> TaskResult:
         from ..scenario import generate_scenario
         from .episode import run_episode
 
-        factory = resolve_planner(task.planner)
+        factory = None if task.is_feasibility else resolve_planner(task.planner)
         rm = cached_roadmap(task.network_path, config.world)
         if rm.name != task.network:
             raise InputError(f"network {task.network_path} is now named {rm.name!r}, "
                              f"not {task.network!r}")
         sc = generate_scenario(rm, task.root_seed, task.index, config)
-        row = run_episode(rm, sc, task.planner, config, planner_factory=factory).row
+        if task.is_feasibility:
+            from .feasibility import compute_feasibility
+
+            row = compute_feasibility(rm, sc, config)
+        else:
+            row = run_episode(rm, sc, task.planner, config, planner_factory=factory,
+                              feasible=task.feasible).row
     except Exception as exc:  # noqa: BLE001 - one bad task never stops a sweep
-        row = bare_error_row(task, config, f"{type(exc).__name__}: {exc}")
+        msg = f"{type(exc).__name__}: {exc}"
+        row = failure_row(task, config, msg) if task.is_feasibility else \
+            bare_error_row(task, config, msg)
     return TaskResult(task, row, time.process_time() - cpu0)
 
 

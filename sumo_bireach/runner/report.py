@@ -26,7 +26,8 @@ SUMMARY_CSV = "summary.csv"
 TABLE_MD = "table.md"
 SUMMARY_COLUMNS = (
     "network", "planner", "runs", "goal_rate", "collision_rate", "timeout_rate", "error_rate",
-    "unobserved_collision_rate", "mean_terminal_speed_mps", "mean_time_to_goal_s",
+    "avoidable_collision_rate", "infeasible_scenarios", "unobserved_collision_rate",
+    "mean_terminal_speed_mps", "mean_time_to_goal_s",
     "mean_max_decel_mps2", "mean_abrupt_brakes", "mean_planner_ms",
 )
 OUTCOMES = ("goal", "collision", "timeout", "error")
@@ -77,9 +78,15 @@ def _stats(rows: Sequence[Mapping[str, str]]) -> dict[str, float | int | None]:
     ok = [r for r in rows if r["outcome"] != "error"]
     unobserved = sum(1 for r in rows if r["outcome"] == "collision"
                      and r.get("collision_other_observed") == "false")
+    avoidable = sum(1 for r in rows if r["outcome"] == "collision"
+                    and r.get("feasible") == "true")
+    infeasible = len({(r["network"], r["scenario_index"]) for r in rows
+                      if r.get("feasible") == "false"})
     return {
         "runs": n,
         **{f"{o}_rate": counts[o] / n if n else None for o in OUTCOMES},
+        "avoidable_collision_rate": avoidable / n if n else None,
+        "infeasible_scenarios": infeasible,
         "collisions": counts["collision"],
         "errors": counts["error"],
         "unobserved_collisions": unobserved,
@@ -102,7 +109,8 @@ def summarize(rows: Iterable[Mapping[str, str]]) -> list[dict[str, str]]:
         st = _stats(groups[(net, planner)])
         rec = {"network": net, "planner": planner, "runs": str(st["runs"])}
         for c in SUMMARY_COLUMNS[3:]:
-            rec[c] = _fmt(st[c], 4 if c.endswith("_ms") else 6)  # type: ignore[arg-type]
+            rec[c] = (str(st[c]) if c == "infeasible_scenarios" else
+                      _fmt(st[c], 4 if c.endswith("_ms") else 6))  # type: ignore[arg-type]
         out.append(rec)
     return out
 
@@ -130,8 +138,9 @@ def table_markdown(rows: Sequence[Mapping[str, str]]) -> str:
         ("| Planner | Median collision rate (%) | Zero-collision intersections "
          "| Mean terminal speed (m/s) | Goal rate (%) | Mean max. deceleration (m/s²) "
          "| Abrupt brakes per run | Collision rate, all runs (%) "
-         "| Collisions (with a never-observed vehicle) | Runs | Errors |"),
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+         "| Avoidable collision rate (%) "
+         "| Collisions (with a never-observed vehicle) | Infeasible scenarios | Runs | Errors |"),
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for planner in planner_order(k[0] for k in by_planner):
         prow = by_planner[(planner,)]
@@ -145,9 +154,9 @@ def table_markdown(rows: Sequence[Mapping[str, str]]) -> str:
             f"| {zero} out of {len(per_net)} | {_fmt(st['mean_terminal_speed_mps'], 2)} "
             f"| {_pct(st['goal_rate'])} "
             f"| {_fmt(st['mean_max_decel_mps2'], 2)} | {_fmt(st['mean_abrupt_brakes'], 2)} "
-            f"| {_pct(st['collision_rate'])} "
-            f"| {st['collisions']} ({st['unobserved_collisions']}) | {st['runs']} "
-            f"| {st['errors']} |")
+            f"| {_pct(st['collision_rate'])} | {_pct(st['avoidable_collision_rate'])} "
+            f"| {st['collisions']} ({st['unobserved_collisions']}) "
+            f"| {st['infeasible_scenarios']} | {st['runs']} | {st['errors']} |")
     nets = _group(rows, "network")
     per_net_counts = sorted({len({r["scenario_index"] for r in g}) for g in nets.values()})
     scen = (f"{per_net_counts[0]}" if len(per_net_counts) == 1
@@ -157,6 +166,9 @@ def table_markdown(rows: Sequence[Mapping[str, str]]) -> str:
         "",
         ("Collision rate: collisions over all runs of a planner at one intersection; the median "
          "is taken over intersections; the all-runs rate pools every intersection's runs. "
+         "Avoidable: collisions in scenarios that the exact oracle's search calls feasible (a "
+         "collision-free plan to the goal exists), over all runs. Infeasible scenarios: those "
+         "with no such plan (the same for every planner). "
          "Collisions in brackets: those with a vehicle the ego never observed before the impact. "
          "Terminal speed: the ego's speed when the run ended (goal, "
          "collision or timeout), averaged over all runs that did not fail."),

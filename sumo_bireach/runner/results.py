@@ -159,12 +159,13 @@ def atomic_write_text(path: Path, text: str) -> None:
 
 
 class RunsJournal:
-    """Append-only writer of runs.csv: one ``write()`` + ``fsync`` per finished run."""
+    """Append-only writer of runs.csv (or another CSV with ``header``): one ``write()`` +
+    ``fsync`` per finished run."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, header: str = HEADER) -> None:
         self.path = Path(path)
         if not self.path.exists() or self.path.stat().st_size == 0:
-            atomic_write_text(self.path, HEADER)
+            atomic_write_text(self.path, header)
         self._fd: int | None = os.open(self.path, os.O_WRONLY | os.O_APPEND)
 
     def append(self, line: str) -> None:

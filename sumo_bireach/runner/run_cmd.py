@@ -64,7 +64,15 @@ def run_command(args, config: Config) -> int:
 
         export_sumo(sc, rm, config, args.export_sumo)
     record = bool(args.trace or args.plot)
-    result = run_episode(rm, sc, args.planner, config, record=record)
+    from .feasibility import feasible_text, scenario_plan
+
+    try:
+        plan = scenario_plan(rm, sc, config)
+    except Exception as exc:  # noqa: BLE001 - the run itself reports what is wrong
+        plan = None
+        print(f"sumo-bireach: warning: feasibility search failed: {exc}", file=sys.stderr)
+    result = run_episode(rm, sc, args.planner, config, record=record,
+                         feasible=feasible_text(plan))
     row = result.row
     if args.json:
         print(json.dumps(row, sort_keys=False))
@@ -79,4 +87,15 @@ def run_command(args, config: Config) -> int:
         from ..viz.frames import plot_run
 
         plot_run(result, rm, sc, config, args.plot, n_frames=args.frames, animate=args.animate)
+        if plan is not None:
+            from ..viz.plan_plot import draw_plan
+
+            driven = None
+            if args.planner != "oracle" and result.steps:
+                driven = (args.planner, [r.t_s for r in result.steps],
+                          [r.ego.s_m for r in result.steps])
+            draw_plan(plan, rm.movements[sc.ego.movement_id], sc.ego.goal_front_s_m,
+                      config.ego.length_m, Path(args.plot) / "plan_st.png",
+                      title=f"{sc.network} #{sc.index} (seed {sc.root_seed}): oracle plan",
+                      driven=driven)
     return 0

@@ -21,12 +21,19 @@ import sys
 import time
 from collections import Counter, defaultdict
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from ..config import Config, config_from_dict, tomllib
 from ..errors import InputError
-from .executors import Task, make_executor, resolve_planner, usable_cores
+from .executors import FEASIBILITY, Task, make_executor, resolve_planner, usable_cores
+from .feasibility import (
+    FEASIBILITY_CSV,
+    FEASIBILITY_HEADER,
+    feasibility_text,
+    format_feasibility,
+    read_feasibility,
+)
 from .progress import Progress, format_duration
 from .report import write_reports
 from .results import RUNS_CSV, RunsJournal, atomic_write_text, finalize_runs, format_row, read_runs
@@ -34,7 +41,7 @@ from .results import RUNS_CSV, RunsJournal, atomic_write_text, finalize_runs, fo
 CONFIG_TOML = "config.toml"
 PREVIOUS = "previous"
 LOCK_FILE = ".sweep.lock"
-_OWN_FILES = (RUNS_CSV, "summary.csv", "table.md", CONFIG_TOML,
+_OWN_FILES = (RUNS_CSV, FEASIBILITY_CSV, "summary.csv", "table.md", CONFIG_TOML,
               "collision_rate_by_intersection.png", "terminal_speed.png", "outcomes.png")
 
 
@@ -262,7 +269,6 @@ def _sweep(networks, planners, scenarios, root_seed, out, config, executor, exec
               for n in networks for i in range(scenarios) for p in planners]
     todo = [t for t in wanted if t.key not in done]
     resumed = len(wanted) - len(todo)
-    bar = Progress(len(wanted), resumed, enabled=progress)
     cpu: dict[str, float] = defaultdict(float)
     sims: Counter = Counter()
     errors: list[dict] = []
@@ -270,7 +276,12 @@ def _sweep(networks, planners, scenarios, root_seed, out, config, executor, exec
     owned = executor is None and bool(todo)
     if owned:
         executor = make_executor(executor_kind, config, jobs, ray_address, task_timeout_s)
+    bar = None
     try:
+        if todo:
+            verdicts = _feasibility_phase(out, todo, executor, progress)
+            todo = [replace(t, feasible=verdicts.get((t.network, t.index), "")) for t in todo]
+        bar = Progress(len(wanted), resumed, enabled=progress)
         with RunsJournal(out / RUNS_CSV) as journal:
             if todo:
                 for res in executor.run(todo):
@@ -282,12 +293,15 @@ def _sweep(networks, planners, scenarios, root_seed, out, config, executor, exec
                     sims[res.task.planner] += 1
                     bar.update(error=failed)
     except KeyboardInterrupt:
-        bar.close()
-        print(f"sweep: interrupted; {bar.done} runs saved in {out / RUNS_CSV}; rerun the same "
+        saved = bar.done if bar is not None else 0
+        if bar is not None:
+            bar.close()
+        print(f"sweep: interrupted; {saved} runs saved in {out / RUNS_CSV}; rerun the same "
               "command to continue", file=sys.stderr)
         raise
     finally:
-        bar.close()
+        if bar is not None:
+            bar.close()
         if owned:
             executor.close()
     wall = time.monotonic() - t0
@@ -298,6 +312,31 @@ def _sweep(networks, planners, scenarios, root_seed, out, config, executor, exec
                        errors=len(errors), wall_s=wall, rows_total=len(rows), table=text,
                        files=[out / RUNS_CSV, summary_path, table_path, out / CONFIG_TOML],
                        error_rows=errors, cpu_s=dict(cpu), sims=dict(sims))
+
+
+def _feasibility_phase(out: Path, todo: list[Task], executor, progress: bool
+                       ) -> dict[tuple[str, int], str]:
+    """Make sure every scenario of ``todo`` has its feasibility verdict in feasibility.csv (one
+    search per scenario, in parallel; rows that failed are tried again); returns the verdicts
+    by (network, scenario index)."""
+    path = out / FEASIBILITY_CSV
+    known = read_feasibility(path)
+    scen = {(t.network, t.index): t for t in todo}
+    need = [Task(t.network, t.network_path, t.index, FEASIBILITY, t.root_seed)
+            for k, t in sorted(scen.items()) if k not in known or known[k]["error"]]
+    if need:
+        bar = Progress(len(need), enabled=progress, label="feasibility")
+        try:
+            with RunsJournal(path, FEASIBILITY_HEADER) as journal:
+                for res in executor.run(need):
+                    journal.append(format_feasibility(res.row))
+                    known[(res.task.network, res.task.index)] = {
+                        k: str(v) for k, v in res.row.items()}
+                    bar.update(error=bool(res.row["error"]))
+        finally:
+            bar.close()
+        atomic_write_text(path, feasibility_text(read_feasibility(path)))
+    return {k: r["feasible"] for k, r in known.items()}
 
 
 def format_result(res: SweepResult, jobs_text: str) -> str:
