@@ -119,8 +119,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     # report --------------------------------------------------------------------------------
     rp = sub.add_parser("report", help="summary.csv, table.md and plots from a runs.csv")
-    rp.add_argument("results", type=Path, metavar="DIR", help="a sweep's output folder")
+    rp.add_argument("results", type=Path, metavar="DIR",
+                    help="a sweep's output folder (runs.csv or runs.csv.gz)")
     rp.add_argument("--out", type=Path, default=None, help="where to write (default: DIR)")
+    rp.add_argument("--compare", action="append", default=[], metavar="A,B",
+                    help="a paired comparison of two planners (repeatable)")
+    rp.add_argument("--json", action="store_true",
+                    help="print the table's numbers (with intervals) as JSON")
     _common(rp)
 
     # bench ---------------------------------------------------------------------------------

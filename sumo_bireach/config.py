@@ -31,11 +31,27 @@ class Occluders(str, enum.Enum):
     OSM = "osm"
 
 
+class TrafficModel(str, enum.Enum):
+    """How the other vehicles drive: exactly their constant sampled speeds, interacting with
+    nothing (the paper's setting, SPEC §3)."""
+
+    CONSTANT = "constant"
+
+
 class Risk(str, enum.Enum):
     """How bireach scores a hypothesis: time fraction visible (eq. 12) or its initial state only."""
 
     INTEGRAL = "integral"
     INITIAL_STATE = "initial-state"
+
+
+class ObservedRule(str, enum.Enum):
+    """How bireach treats observed vehicles: a hypothesis starting on one IS that vehicle (its
+    w_s on that lane is 0, SPEC §6.4), or (the earlier reading) their footprints are only cut
+    out of the observable region."""
+
+    ARE_VEHICLES = "are-vehicles"
+    CUT_OUT = "cut-out"
 
 
 class Clusterer(str, enum.Enum):
@@ -112,6 +128,7 @@ class TrafficConfig:
     arrival_max_s: float = 10.0
     length_m: float = 4.5
     width_m: float = 1.8
+    model: TrafficModel = TrafficModel.CONSTANT
 
     def __post_init__(self) -> None:
         for n in ("count_min", "count_max"):
@@ -154,17 +171,25 @@ class WorldConfig:
 
 @dataclass(frozen=True)
 class DesiredConfig:
-    """u_d (SPEC §5): constant deceleration to the stop line, then a saturating P-controller."""
+    """u_d (SPEC §5): constant deceleration to the stop line, then a saturating P-controller;
+    behind an observed vehicle ahead on the route, at most the IDM following acceleration."""
 
     stop_line_speed_mps: float = 3.0
     target_speed_mps: float = 9.0
     gain_per_s: float = 1.0
     accel_low_mps2: float = -3.0
     accel_high_mps2: float = 2.5
+    idm_accel_mps2: float = 2.5
+    idm_decel_mps2: float = 3.0
+    idm_min_gap_m: float = 2.0
+    idm_time_gap_s: float = 1.0
+    idm_delta: float = 4.0
+    idm_speed_mps: float = 9.0
 
     def __post_init__(self) -> None:
-        _nonneg(self, "desired", "stop_line_speed_mps")
-        _positive(self, "desired", "target_speed_mps", "gain_per_s", "accel_high_mps2")
+        _nonneg(self, "desired", "stop_line_speed_mps", "idm_min_gap_m", "idm_time_gap_s")
+        _positive(self, "desired", "target_speed_mps", "gain_per_s", "accel_high_mps2",
+                  "idm_accel_mps2", "idm_decel_mps2", "idm_delta", "idm_speed_mps")
         _check(self.accel_low_mps2 < 0, "desired.accel_low_mps2", "must be negative")
 
 
@@ -188,6 +213,8 @@ class BireachConfig:
     risk: Risk = Risk.INTEGRAL
     clusterer: Clusterer = Clusterer.FAST
     lane_sample_m: float = 0.5
+    observed: ObservedRule = ObservedRule.ARE_VEHICLES
+    observed_inflate_m: float = 0.5
 
     def __post_init__(self) -> None:
         _check(isinstance(self.particles, int) and self.particles >= 20, "bireach.particles",
@@ -195,12 +222,35 @@ class BireachConfig:
         _positive(self, "bireach", "horizon_s", "replan_s", "sigma_u_mps2", "epsilon",
                   "dbscan_eps_mps2", "dbscan_min_fraction", "other_speed_max_mps",
                   "other_speed_min_mps", "lane_sample_m")
-        _nonneg(self, "bireach", "init_pos_m", "init_speed_mps", "transition_std_mps2")
+        _nonneg(self, "bireach", "init_pos_m", "init_speed_mps", "transition_std_mps2",
+                "observed_inflate_m")
         _check(0 <= self.uniform_fraction <= 1, "bireach.uniform_fraction", "must be in [0, 1]")
         _check(self.epsilon < 1, "bireach.epsilon", "must be below 1")
         _check(self.dbscan_min_fraction <= 1, "bireach.dbscan_min_fraction", "must be in (0, 1]")
         _check(self.other_speed_min_mps <= self.other_speed_max_mps,
                "bireach.other_speed_min_mps", "must not exceed bireach.other_speed_max_mps")
+
+
+@dataclass(frozen=True)
+class BireachPlusConfig:
+    """bireach-plus's commitment gate (SPEC §7): the assumed speed of a hidden vehicle, the
+    creep speed, the comfortable stop that must stay possible before a zone, the margin around
+    others' footprints, and the candidates and horizon of its checks."""
+
+    hidden_speed_mps: float = 6.0
+    creep_speed_mps: float = 1.4
+    stop_decel_mps2: float = 3.0
+    margin_m: float = 0.5
+    n_candidates: int = 9
+    horizon_s: float = 7.0
+    check_dt_s: float = 0.1
+
+    def __post_init__(self) -> None:
+        _positive(self, "bireach_plus", "hidden_speed_mps", "creep_speed_mps",
+                  "stop_decel_mps2", "horizon_s", "check_dt_s")
+        _nonneg(self, "bireach_plus", "margin_m")
+        _check(isinstance(self.n_candidates, int) and self.n_candidates >= 2,
+               "bireach_plus.n_candidates", "must be an integer >= 2")
 
 
 @dataclass(frozen=True)
@@ -286,6 +336,7 @@ class Config:
     world: WorldConfig = field(default_factory=WorldConfig)
     desired: DesiredConfig = field(default_factory=DesiredConfig)
     bireach: BireachConfig = field(default_factory=BireachConfig)
+    bireach_plus: BireachPlusConfig = field(default_factory=BireachPlusConfig)
     leading_edge: LeadingEdgeConfig = field(default_factory=LeadingEdgeConfig)
     occluded_particles: OccludedParticlesConfig = field(default_factory=OccludedParticlesConfig)
     naive: NaiveConfig = field(default_factory=NaiveConfig)
@@ -403,7 +454,7 @@ def config_from_dict(data: dict[str, dict[str, Any]]) -> Config:
 
 __all__ = [
     "Config", "SimConfig", "EgoConfig", "TrafficConfig", "SensorConfig", "WorldConfig",
-    "DesiredConfig", "BireachConfig", "LeadingEdgeConfig", "OccludedParticlesConfig",
-    "NaiveConfig", "OracleConfig", "Occluders", "Risk", "Clusterer", "load_config",
-    "parse_set", "config_from_dict",
+    "DesiredConfig", "BireachConfig", "BireachPlusConfig", "LeadingEdgeConfig",
+    "OccludedParticlesConfig", "NaiveConfig", "OracleConfig", "Occluders", "Risk", "Clusterer",
+    "ObservedRule", "TrafficModel", "load_config", "parse_set", "config_from_dict",
 ]

@@ -3,18 +3,20 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from sumo_bireach.config import Config, Occluders, WorldConfig
+from sumo_bireach.geometry.footprint import rectangle_corners
 from sumo_bireach.geometry.visibility import compute_visibility
 from sumo_bireach.network import load_roadmap
-from sumo_bireach.planners.base import EgoObs, Observation
+from sumo_bireach.planners.base import EgoObs, Observation, VehicleObs
 from sumo_bireach.planners.bireach import BireachPlanner
 from sumo_bireach.planners.conflicts import zones_for_route
-from sumo_bireach.planners.desired import desired_accel
+from sumo_bireach.planners.desired import desired_accel, idm_accel
 from sumo_bireach.planners.lane_visibility import path_visibility
 from sumo_bireach.runner.episode import run_episode
 from sumo_bireach.scenario import EgoSpec, OtherSpec, Scenario, generate_scenario, timed_other
@@ -259,3 +261,74 @@ def test_config_particles_and_clusterer_are_honoured(rm):
     assert ex["frs_s"].shape == (300,) and ex["labels"].shape == (300,)
     ex_fast = _plan_once(cfg.merged({"bireach": {"clusterer": "fast"}}), rm, obs)
     np.testing.assert_array_equal(ex["labels"], ex_fast["labels"])  # same seed, same labels
+
+
+# --- the observed-vehicle rule and the shared u_d (SPEC §5, §6.4) ----------------------------
+
+
+def _observed_on(rm, movement_id: str, s_centre: float, speed: float) -> VehicleObs:
+    mv = rm.movements[movement_id]
+    xy, hd = mv.path.vehicle_pose(s_centre, 4.5)
+    lane, pos = mv.lane_position(s_centre + 2.25)
+    return VehicleObs("o0", float(xy[0]), float(xy[1]), float(hd), speed, lane, pos, 4.5, 1.8)
+
+
+@pytest.mark.unit
+def test_an_observed_car_on_a_crossing_lane_makes_the_particles_that_meet_it_risky(rm_open, cfg):
+    """The ego at 3 m/s just before the line sees everything (no buildings); a car on the
+    crossing lane 12 m before the crossing point. Hypotheses that start on it ARE it: w_s = 0 on
+    that lane; with the earlier reading its footprint is only cut out of X_s, and the same
+    hypotheses keep most of their w_s (their backward path is mostly visible road)."""
+    base = _observation(rm_open, ROUTE, 96.0, 3.0, None)
+    car = _observed_on(rm_open, CROSSING, 103.25 - 12.0, 8.0)
+    corners = rectangle_corners(np.array([car.x_m, car.y_m]), car.heading_rad, 4.5, 1.8)
+    vis = compute_visibility((base.ego.x_m, base.ego.y_m), rm_open.occluder_segments,
+                             corners[None], 50.0, 1440)
+    obs = replace(base, visibility=vis, observed=(car,))
+    ex = _plan_once(cfg, rm_open, obs)
+    cut = _plan_once(cfg.merged({"bireach": {"observed": "cut-out"}}), rm_open, obs)
+    on = []
+    for e in (ex, cut):
+        west = np.array([e["movements"][j] == CROSSING for j in e["brs_movement"]])
+        on.append(west & (np.abs(e["brs_s"] - (103.25 - 12.0)) < 2.25))
+        assert on[-1].sum() > 20
+    np.testing.assert_array_equal(ex["brs_ws"][on[0]], 0.0)
+    assert np.median(cut["brs_ws"][on[1]]) > 0.5
+    assert ex["risk"] == 1.0 and cut["risk"] < ex["risk"]
+
+
+@pytest.mark.unit
+def test_idm_term_closed_form(cfg):
+    d = cfg.desired
+    # on a free road at the desired speed, and at the equilibrium gap behind an equally fast
+    # leader, the IDM acceleration is 0
+    v = 6.0
+    s_star = d.idm_min_gap_m + v * d.idm_time_gap_s
+    s_eq = s_star / math.sqrt(1.0 - (v / d.idm_speed_mps) ** d.idm_delta)
+    assert idm_accel(v, s_eq, v, d) == pytest.approx(0.0, abs=1e-9)
+    assert idm_accel(d.idm_speed_mps, 1e9, d.idm_speed_mps, d) == pytest.approx(0.0, abs=1e-9)
+    # closing in on a slower leader brakes harder than the base term; far behind one, u_d is
+    # the lesser of the base term and IDM's free-road term a·(1 - (v/v0)^δ)
+    base = desired_accel(110.0, 8.0, 100.0, d, -6.0)
+    assert desired_accel(110.0, 8.0, 100.0, d, -6.0, leader=(8.0, 4.0)) < min(base, -1.0)
+    free = d.idm_accel_mps2 * (1.0 - (8.0 / d.idm_speed_mps) ** d.idm_delta)
+    assert desired_accel(110.0, 8.0, 100.0, d, -6.0, leader=(1e6, 8.0)) == pytest.approx(
+        min(base, free))
+    # never below the hardest braking
+    assert desired_accel(110.0, 12.0, 100.0, d, -6.0, leader=(0.5, 0.0)) == -6.0
+
+
+@pytest.mark.sumo
+@pytest.mark.parametrize("planner", ["naive", "bireach", "leading-edge"])
+def test_the_ego_follows_a_slow_leader_without_contact(rm_open, cfg, planner):
+    """A car turns left from the west into the ego's exit lane well ahead of it at 4 m/s; the
+    ego comes up behind it on the exit lane and follows (the shared IDM term of u_d)."""
+    leader = _other(rm_open, "W2C_0>C2N_0", 4.0, 2.0)
+    route = rm_open.movements[ROUTE]
+    far_goal = replace(_ego(rm_open), goal_front_s_m=route.length - 10.0)  # 90 m behind it
+    sc = _scenario(rm_open, far_goal, [leader])
+    res = run_episode(rm_open, sc, planner, cfg, record=True)
+    assert res.row["outcome"] == "goal", res.row
+    assert float(res.row["min_distance_m"]) > 1.0
+    behind = [st for st in res.steps if st.ego.s_m > route.exit_s + 5.0]
+    assert len(behind) > 50 and max(st.ego.speed_mps for st in behind[-20:]) < 4.5  # its pace

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import csv
+import gzip
 import io
 from argparse import Namespace
 from pathlib import Path
@@ -89,12 +90,12 @@ def test_torn_last_line_is_dropped_and_repaired(tmp_path):
     assert p.read_text() == HEADER + "".join(full)
 
 
-def test_duplicates_keep_the_first_and_bad_headers_are_refused(tmp_path):
+def test_duplicates_keep_the_last_and_bad_headers_are_refused(tmp_path):
     p = tmp_path / "runs.csv"
-    a, b = format_row(_row("n", 0, "naive")), format_row(_row("n", 0, "naive", "timeout"))
-    p.write_text(HEADER + a + b)
+    a, b = format_row(_row("n", 0, "naive", "error")), format_row(_row("n", 0, "naive"))
+    p.write_text(HEADER + a + b)  # an error row, then its retry
     t = read_runs(p)
-    assert t.duplicates == 1 and list(t.lines.values()) == [a]
+    assert t.duplicates == 1 and list(t.lines.values()) == [b]
     p.write_text("network,planner\n" + a)
     with pytest.raises(InputError, match="columns"):
         read_runs(p)
@@ -146,15 +147,25 @@ def _rows_three_networks() -> list[dict[str, str]]:
 def test_summary_rates_and_means():
     s = {(r["network"], r["planner"]): r for r in summarize(_rows_three_networks())}
     a = s[("A", "bireach")]
-    assert a["runs"] == "4" and a["collision_rate"] == "0.250000"
-    assert a["goal_rate"] == "0.750000" and a["error_rate"] == "0.000000"
+    assert a["runs"] == "4" and a["finished"] == "4" and a["collision_rate"] == "0.250000"
+    assert a["goal_rate"] == "0.750000" and a["errors"] == "0"
     assert a["unobserved_collision_rate"] == "0.250000"
     assert a["mean_terminal_speed_mps"] == "2.500000"  # speeds 1, 2, 3, 4
     assert a["mean_time_to_goal_s"] == "10.000000"  # over the three goals only
+    lo, hi = float(a["collision_rate_lo"]), float(a["collision_rate_hi"])
+    assert lo < 0.25 < hi  # Wilson interval of 1 in 4
     n = s[("A", "naive")]
-    assert n["error_rate"] == "0.250000" and n["goal_rate"] == "0.750000"
+    # rates over the finished runs: the error is counted beside them, not as a goal or a miss
+    assert n["runs"] == "4" and n["finished"] == "3" and n["errors"] == "1"
+    assert n["goal_rate"] == "1.000000" and n["collision_rate"] == "0.000000"
     assert n["mean_terminal_speed_mps"] == "9.000000"  # the error row has no speed
-    assert [k for k in s] == [(net, p) for net in "ABC" for p in ("bireach", "naive")]
+    keys = list(s)
+    assert keys[:6] == [(net, p) for net in "ABC" for p in ("bireach", "naive")]
+    assert keys[6:] == [("ALL", "bireach"), ("ALL", "naive")]
+    total = s[("ALL", "bireach")]
+    assert total["median_collision_rate"] == "0.250000" and total["zero_collision_networks"] == "1"
+    assert float(total["median_collision_rate_lo"]) <= 0.25 <= float(
+        total["median_collision_rate_hi"])
 
 
 def test_table_is_the_papers_form():
@@ -163,16 +174,31 @@ def test_table_is_the_papers_form():
     bireach = next(ln for ln in lines if ln.startswith("| bireach |"))
     naive = next(ln for ln in lines if ln.startswith("| naive |"))
     # median of 25 %, 0 %, 50 % is 25 %; only B had no collision
-    assert bireach.startswith("| bireach | 25.00 | 1 out of 3 | 2.50 | 66.67 |")
-    assert naive.startswith("| naive | 0.00 | 3 out of 3 | 9.00 | 91.67 |")
-    # 3 of bireach's 12 runs collided, 2 with a never-observed vehicle, 2 avoidably (C #1 is
-    # infeasible); naive had none
-    assert bireach.endswith("| 25.00 | 16.67 | 3 (2) | 1 | 12 | 0 |")
-    assert naive.endswith("| 0.00 | 0.00 | 0 (0) | 1 | 12 | 1 |")
+    assert bireach.startswith("| bireach | 25.00 [")
+    assert "| 1 out of 3 [" in bireach
+    # 3 of bireach's 12 runs collided, 2 avoidably (C #1 is infeasible): 16.67 %
+    cells = [c.strip() for c in bireach.split("|")]
+    assert cells[4].startswith("25.00 [") and cells[5] == "16.67"
+    assert naive.startswith("| naive | 0.00 [0.00, 0.00] | 3 out of 3 [3, 3] |")
+    assert naive.endswith("| 100.00 | 9.00 | 12 | 1 |")
     assert lines.index(bireach) < lines.index(naive)
-    assert "not the authors' code" in table
+    detail = [ln for ln in lines if ln.startswith("| bireach |")][1]
+    assert "| 3 (2) | 1 |" in detail  # collisions (never observed), infeasible scenarios
+    assert "not the authors' code" not in table  # no baseline in these runs
+    assert "`naive` is a reference." in table
     assert "config hash: abc123abc123" in table and "SUMO 1.28.0" in table
     assert "scenarios per intersection: 4" in table
+    # bireach vs naive paired: 3 scenarios only bireach collided in (A#0 naive failed: left out)
+    pair = next(ln for ln in lines if ln.startswith("| bireach | naive |"))
+    assert pair.startswith("| bireach | naive | 11 | 0 | 2 | 0 | 9 | 0.500 |")
+
+
+def test_a_network_whose_runs_all_failed_is_not_a_zero_collision_network():
+    rows = _text_rows([_row("A", i, "naive", "error") for i in range(3)]
+                      + [_row("B", i, "naive") for i in range(3)])
+    table = table_markdown(rows)
+    line = next(ln for ln in table.splitlines() if ln.startswith("| naive |"))
+    assert "| 1 out of 1 [" in line and line.endswith("| 6 | 3 |")
 
 
 def test_planner_order_follows_the_registry():
@@ -186,12 +212,23 @@ def test_report_command_rebuilds_files_and_draws(tmp_path, capsys):
     res.mkdir()
     _write_runs(res / "runs.csv", rows)
     write_reports(read_rows(res / "runs.csv"), tmp_path / "expected")
-    assert report_command(Namespace(results=res, out=None), None) == 0
+    assert report_command(Namespace(results=res, out=None, compare=["naive,bireach"],
+                                    json=False), None) == 0
     for name in ("summary.csv", "table.md"):
         assert (res / name).read_bytes() == (tmp_path / "expected" / name).read_bytes()
     for png in ("collision_rate_by_intersection.png", "terminal_speed.png", "outcomes.png"):
         assert (res / png).stat().st_size > 1000
-    assert "| bireach | 25.00 | 1 out of 3 |" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "| bireach | 25.00 [" in out and "| naive | bireach | 11 |" in out
+    # the compressed form reads the same
+    gz = tmp_path / "gz"
+    gz.mkdir()
+    (gz / "runs.csv.gz").write_bytes(gzip.compress((res / "runs.csv").read_bytes(), mtime=0))
+    assert report_command(Namespace(results=gz, out=None, compare=[], json=False), None) == 0
+    assert (gz / "table.md").read_bytes() == (res / "table.md").read_bytes()
+    with pytest.raises(InputError, match="not in the runs"):
+        report_command(Namespace(results=res, out=None, compare=["naive,oracle"], json=False),
+                       None)
 
 
 # --- progress.py --------------------------------------------------------------------------------

@@ -52,7 +52,7 @@ class _OnOne(NaivePlanner):
                      and rng.bit_generator.state == sc.component_rng(0).bit_generator.state)
 
     def _plan(self, obs):
-        if self._hit and obs.t_s > 1.0:
+        if self._hit and obs.t_s > 1.0 and not os.environ.get("SUMO_BIREACH_TEST_HEALED"):
             self.misbehave()
         return super()._plan(obs)
 
@@ -128,7 +128,10 @@ def _assert_others_are_naive_runs(rows: list[dict[str, str]], reference: Path) -
            if r["planner"] == "naive"}
     for r in rows:
         if r["outcome"] != "error":
-            expect = dict(ref[(r["network"], r["scenario_index"])], planner=r["planner"])
+            # an outside planner's rows say where it came from (a module of no distribution)
+            assert r["planner_source"] == r["planner"]
+            expect = dict(ref[(r["network"], r["scenario_index"])], planner=r["planner"],
+                          planner_source=r["planner_source"])
             assert strip_timing([r]) == strip_timing([expect])
 
 
@@ -162,9 +165,19 @@ def test_mini_sweep_rows_and_report(reference, tmp_path):
                 for n in NAMES}) > 1
     assert (reference / "config.toml").read_text() == cfg.to_toml()
     summary = list(csv.DictReader((reference / "summary.csv").open()))
-    assert len(summary) == 6 and all(s["runs"] == str(SCENARIOS) for s in summary)
+    per_net = [s for s in summary if s["network"] != "ALL"]
+    assert len(per_net) == 6 and all(s["runs"] == str(SCENARIOS) for s in per_net)
+    totals = [s for s in summary if s["network"] == "ALL"]
+    assert [s["planner"] for s in totals] == list(PLANNERS)
+    assert all(s["runs"] == str(3 * SCENARIOS) for s in totals)
     table = (reference / "table.md").read_text()
-    assert "| naive |" in table and "out of 3" in table and "reimplementations" in table
+    assert "| naive |" in table and "out of 3" in table
+    assert "reimplementation" not in table  # no baseline ran
+    # the feasibility search ran once per scenario, and every row carries its verdict
+    feas = list(csv.DictReader((reference / "feasibility.csv").open()))
+    assert len(feas) == 3 * SCENARIOS and all(f["feasible"] in ("true", "false") for f in feas)
+    verdict = {(f["network"], f["scenario_index"]): f["feasible"] for f in feas}
+    assert all(r["feasible"] == verdict[(r["network"], r["scenario_index"])] for r in rows)
 
     # `report` rebuilds the same summary.csv and table.md, and draws the PNGs
     assert cli_main(["report", str(reference), "--out", str(tmp_path)]) == 0
@@ -239,6 +252,21 @@ def test_failing_and_crashing_runs_become_one_error_row_each(nets, reference, tm
     # the error rows still say which scenario it was
     crash = next(r for r in rows if r["outcome"] == "error" and r["planner"] == kill_p)
     assert crash["ego_movement"] and crash["config_hash"] == Config().hash()
+    _assert_others_are_naive_runs(rows, reference)
+    # the table counts them apart: rates over the 10 finished runs
+    assert "| 6 | 1 |" in (tmp_path / "table.md").read_text()
+
+    # a rerun retries exactly the error rows; once the runs work, their rows replace the errors
+    again = run_sweep(networks, [raise_p, kill_p], 3, 0, tmp_path, Config(), jobs=2,
+                      progress=False)
+    assert (again.ran, again.errors, len(_rows(tmp_path / "runs.csv"))) == (2, 2, 12)
+    monkeypatch.setenv("SUMO_BIREACH_TEST_HEALED", "1")  # inherited by the spawned workers
+    healed = run_sweep(networks, [raise_p, kill_p], 3, 0, tmp_path, Config(), jobs=2,
+                       progress=False)
+    rows = _rows(tmp_path / "runs.csv")
+    assert (healed.ran, healed.errors, len(rows)) == (2, 0, 12)
+    assert not [r for r in rows if r["outcome"] == "error"]
+    assert len((tmp_path / "runs.csv").read_text().splitlines()) == 13  # no duplicate lines
     _assert_others_are_naive_runs(rows, reference)
 
 

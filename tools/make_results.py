@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-PLANNERS = "bireach,leading-edge,occluded-particles,naive,oracle"
+PLANNERS = "bireach,bireach-plus,leading-edge,occluded-particles,naive,oracle"
 PAPER = {"bireach": (0.20, "10 out of 74"), "occluded-particles": (1.70, "0 out of 74")}
 
 

@@ -6,9 +6,13 @@ is in at T, the hypothetical other at the matching point at T, traced back at co
 t = 0 (BRS_o); w_s = the visible time fraction of that backward trajectory (eq. 10), multiplied
 over the zones; w_d (eq. 11), the combined weight (eq. 12), resampling and DBSCAN selection.
 
-Observed vehicles need no special case: their footprints and shadows are outside the
-observable region, so a hypothesis that starts at or behind one is not ruled out (the paper's
-Stage 3). The per-step geometry is the visible cells along each conflicting movement (the cells of
+Observed vehicles: a hypothesis whose initial point lies on an observed vehicle (its footprint
+inflated by ``observed_inflate_m``) IS that vehicle, so its w_s on that lane is 0 (SPEC §6.4: BRS_o
+"tells us directly where the potentially dangerous agents are, no matter whether they are
+occluded or not"). With ``observed = "cut-out"`` (the earlier reading) they need no special case:
+their footprints and shadows are outside the observable region, so a hypothesis that starts at
+or behind one is merely not ruled out. The per-step geometry is the visible cells along each
+conflicting movement (the cells of
 :func:`~sumo_bireach.planners.lane_visibility.path_visibility`) and their prefix sums, so a
 hypothesis costs O(1) whatever the number or the area of the occluded regions.
 """
@@ -20,12 +24,12 @@ from typing import Any
 
 import numpy as np
 
-from ..config import Risk
+from ..config import ObservedRule, Risk
 from ..geometry.visibility import Visibility
 from ..network import Movement
 from .base import Command, Observation, Planner
 from .conflicts import GRID_M, ConflictZone, zones_for_route
-from .desired import desired_accel
+from .desired import desired_for
 from .particles import (
     combined_weight,
     desired_weight,
@@ -138,6 +142,26 @@ class _Geometry:
         cum = visible.cumsum(dtype=float)
         cum -= visible
         return visible, cum
+
+    def observed_cells(self, observed, inflate_m: float) -> np.ndarray:
+        """Per cell: whether its midpoint lies on an observed vehicle's footprint inflated by
+        ``inflate_m`` on every side (sentinels never)."""
+        on = np.zeros(len(self.cell_xy), dtype=bool)
+        for veh in observed:
+            rel = self.cell_xy - (veh.x_m, veh.y_m)
+            c, s = np.cos(veh.heading_rad), np.sin(veh.heading_rad)
+            along = np.abs(rel[:, 0] * c + rel[:, 1] * s)
+            across = np.abs(rel[:, 1] * c - rel[:, 0] * s)
+            on |= (along <= 0.5 * veh.length_m + inflate_m) & (
+                across <= 0.5 * veh.width_m + inflate_m)
+        on &= self.not_sentinel
+        return on
+
+    def initial_on(self, on_cells: np.ndarray, jj: np.ndarray, xa: np.ndarray) -> np.ndarray:
+        """Per pair: whether the initial point xa (cell coordinates of zone jj) lies in a cell
+        flagged in ``on_cells`` (below the window: off the map, never)."""
+        xa_cl = np.maximum(xa, self.floor_x[jj])
+        return on_cells[xa_cl.astype(np.int64)] & (xa >= xa_cl)
 
     def visible_fraction(self, cells: tuple[np.ndarray, np.ndarray], jj: np.ndarray,
                          xa: np.ndarray, xb: np.ndarray, initial_only: bool) -> np.ndarray:
@@ -256,7 +280,7 @@ class BireachPlanner(Planner):
         rng = self.rng
         n = bc.particles
         a_min, a_max = ec.accel_min_mps2, ec.accel_max_mps2
-        u_d = desired_accel(ego.front_s_m, ego.speed_mps, obs.route.stop_s, cfg.desired, a_min)
+        u_d = desired_for(obs, cfg.desired, cfg.ego.accel_min_mps2)
 
         # 1. sample: initial state box, other's speed, T, actions from the transition
         geo = self.geometry(obs)
@@ -288,6 +312,10 @@ class BireachPlanner(Planner):
             x0 = x_match - reach_x[cand][cc]
             f = geo.visible_fraction(geo.cells(obs.visibility), jj, x0, x_match,
                                      bc.risk is Risk.INITIAL_STATE)
+            if obs.observed and bc.observed is ObservedRule.ARE_VEHICLES:
+                # a hypothesis that starts on an observed vehicle is that vehicle
+                f[geo.initial_on(geo.observed_cells(obs.observed, bc.observed_inflate_m), jj,
+                                 x0)] = 0.0
             new = np.empty(len(cc), dtype=bool)
             new[0] = True
             np.not_equal(cc[1:], cc[:-1], out=new[1:])

@@ -84,3 +84,30 @@ def path_visibility(vis: Visibility, movement: Movement, ds: float = 0.5) -> Pat
     visible = vis.visible(mid)
     cum = np.concatenate([[0.0], np.cumsum(visible) * ds])
     return PathVisibility(movement, float(ds), visible, cum)
+
+
+def leading_edges_within(vis: Visibility, movements: list[Movement], s_before: list[float],
+                         reach_m: float, ds: float = 0.5) -> list[float]:
+    """Per movement, :meth:`PathVisibility.leading_edge` looking only ``reach_m`` upstream of
+    its ``s_before``: the nearest non-visible point there, or the window's start when it is all
+    visible (what lies beyond is treated as hidden; nothing from there reaches the zone within
+    the horizon that set ``reach_m``). Samples only the windows' cells, in one call."""
+    windows, pts = [], []
+    for mv, s_b in zip(movements, s_before, strict=True):
+        mid = _cell_midpoints(mv, float(ds))
+        k_end = int(min(max(np.ceil(s_b / ds), 0), len(mid)))
+        k_start = int(max(0, np.floor((s_b - reach_m) / ds)))
+        windows.append((k_start, max(k_end, k_start), s_b))
+        pts.append(mid[k_start:max(k_end, k_start)])
+    visible = vis.visible(np.concatenate(pts)) if pts else np.zeros(0, dtype=bool)
+    out, i = [], 0
+    for k_start, k_end, s_b in windows:
+        hidden = np.flatnonzero(~visible[i:i + k_end - k_start])
+        i += k_end - k_start
+        if k_end == k_start:
+            out.append(float(max(min(s_b, k_end * ds), 0.0)))
+        elif len(hidden):
+            out.append(float(min((k_start + hidden[-1] + 1) * ds, s_b)))
+        else:
+            out.append(float(k_start * ds))
+    return out

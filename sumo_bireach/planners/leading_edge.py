@@ -20,7 +20,7 @@ import numpy as np
 from ..network import Movement, RoadMap
 from .base import Command, Observation, Planner
 from .conflicts import GRID_M, ConflictZone
-from .desired import desired_accel
+from .desired import desired_for
 from .lane_visibility import path_visibility
 from .naive import candidate_zones
 from .occluded_particles import OverlapTable, overlap_tables
@@ -116,28 +116,96 @@ def _gates(rm: RoadMap, route_id: str, le: float, we: float, lo: float, wo: floa
 
 
 def plan_positions(s0: float, v0: float, cands: np.ndarray, t: np.ndarray, dt: float,
-                   a_min: float, v_max: float) -> np.ndarray:
-    """Ego centre arc lengths (2, C, T) of the two plans of each candidate at times ``t``: held
-    (plan 0), and held for one step ``dt`` then braking at ``a_min`` to a stop (plan 1)."""
+                   a_min: float, v_max: float, go_accel: float | None = None,
+                   stop_accel: float | None = None) -> np.ndarray:
+    """Ego centre arc lengths (2, C, T) of the two plans of each candidate at times ``t``: the
+    candidate for one step ``dt`` and then ``go_accel`` (plan 0; None: the candidate held), and
+    the candidate for one step and then ``stop_accel`` (default ``a_min``) to a stop (plan 1)."""
     cands = np.asarray(cands, dtype=float)
     held, _ = frs_const_accel(s0, v0, cands[:, None], t[None, :], v_max)
     s1, v1 = frs_const_accel(s0, v0, cands[:, None], dt, v_max)
-    after, _ = frs_const_accel(s1, v1, np.full_like(s1, a_min), np.maximum(t[None, :] - dt, 0.0),
-                               v_max)
-    return np.stack([held, np.where(t[None, :] <= dt, held, after)])
+    tail = np.maximum(t[None, :] - dt, 0.0)
+    if go_accel is None:
+        go = held
+    else:
+        go, _ = frs_const_accel(s1, v1, np.full_like(s1, go_accel), tail, v_max)
+        go = np.where(t[None, :] <= dt, held, go)
+    a_stop = a_min if stop_accel is None else stop_accel
+    after, _ = frs_const_accel(s1, v1, np.full_like(s1, a_stop), tail, v_max)
+    return np.stack([go, np.where(t[None, :] <= dt, held, after)])
+
+
+def plans_clear(s: np.ndarray, t: np.ndarray, gates: list[Gate] | tuple[Gate, ...],
+                agents: list[Agents], s0: float, v0: float,
+                clear_s: list[float] | None = None,
+                observed_clear_s: list[float] | None = None) -> np.ndarray:
+    """Which plans are clear at every zone at once, (P, C) bool for positions ``s`` (P, C, T) at
+    times ``t`` (T,).
+
+    A plan is clear at a zone when, at every checked time before the ego passes the zone's
+    clearing point (``clear_s``, default each gate's own; for observed vehicles
+    ``observed_clear_s`` when given), the ego's footprint overlaps neither the phantom set
+    (whose front moves at the phantom speed; everything behind it may be there) nor an observed
+    vehicle (constant speed); each step [t_j, t_j+1] is checked against the union of its two
+    ends' overlap intervals. A plan that ends inside a zone is never clear of a
+    phantom: the phantom set arrives eventually.
+    """
+    keep = [k for k, ag in enumerate(agents)
+            if np.isfinite(ag.phantom_front_s) or ag.observed]
+    if not keep:
+        return np.ones(s.shape[:2], dtype=bool)
+    look = s
+    if v0 <= 1e-3:  # standing: it may stay where SUMO let it come to rest
+        look = np.where(np.abs(s - s0) <= 1e-9, s - _STANDING_TOL_M, s)
+    cell = np.floor(look * (1.0 / GRID_M)).astype(np.int64)
+    # every zone at once: (G, P, C, T) overlap intervals from the gates' stacked grids
+    lo_g, hi_g = stacked_grids(tuple(gates[k] for k in keep))
+    np.clip(cell, 0, lo_g.shape[1] - 1, out=cell)
+    lo, hi = np.take(lo_g, cell, axis=1), np.take(hi_g, cell, axis=1)
+    lo_p = np.minimum(lo[..., :-1], lo[..., 1:])  # per step [t_j, t_j+1]
+    hi_p = np.maximum(hi[..., :-1], hi[..., 1:])
+    reach = lo_p <= hi_p
+    g_clear = np.array([gates[k].clear_s if clear_s is None else clear_s[k] for k in keep])
+    before = s[None] < g_clear[:, None, None, None]  # (G, P, C, T)
+    live = before[..., :-1] & reach  # before clearing, in overlap reach
+    front0 = np.array([agents[k].phantom_front_s for k in keep])
+    speed = np.array([agents[k].phantom_speed_mps for k in keep])
+    has = np.isfinite(front0)
+    front = np.where(has, front0, -np.inf)[:, None] + speed[:, None] * t[None, 1:]  # (G, T-1)
+    bad = np.any(live & (front[:, None, None, :] >= lo_p), axis=-1)  # (G, P, C)
+    # still inside a zone at the end: the phantom set gets there eventually
+    bad |= before[..., -1] & (lo[..., -1] <= hi[..., -1]) & has[:, None, None]
+    for j, k in enumerate(keep):
+        ag = agents[k]
+        if not ag.observed:
+            continue
+        live_o = live[j] if observed_clear_s is None else \
+            (s[..., :-1] < observed_clear_s[k]) & reach[j]
+        for s_o, v_o in ag.observed:
+            o = s_o + v_o * t
+            bad[j] |= np.any(live_o & (o[1:] >= lo_p[j]) & (o[:-1] <= hi_p[j]), axis=-1)
+    return ~bad.any(axis=0)
+
+
+@functools.lru_cache(maxsize=512)
+def stacked_grids(gates: tuple[Gate, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """The gates' overlap grids (:attr:`Gate._route_grid`) stacked (G, n), padded with "no
+    overlap" to a common length (cached per tuple of gates, which hash by identity)."""
+    grids = [g._route_grid for g in gates]
+    n = max(len(lo) for lo, _ in grids)
+    lo_s, hi_s = np.full((len(gates), n), np.inf), np.full((len(gates), n), -np.inf)
+    for j, (lo, hi) in enumerate(grids):
+        lo_s[j, :len(lo)], hi_s[j, :len(hi)] = lo, hi
+    return lo_s, hi_s
 
 
 def admissible(s0: float, v0: float, cands: np.ndarray, gates: list[Gate] | tuple[Gate, ...],
                agents: list[Agents], dt: float, a_min: float, v_max: float) -> np.ndarray:
     """Which candidate accelerations are admissible (C,) bool.
 
-    A candidate is admissible when one of its two plans (:func:`plan_positions`) is clear at
-    every zone at once. A plan is clear at a zone when, at every checked time before the ego
-    passes the zone's ``clear_s``, the ego's footprint overlaps neither the phantom set (whose
-    front moves at the phantom speed; everything behind it may be there) nor an observed vehicle
-    (constant speed); the check runs on a 0.05 s grid over 10 s, each step against the union of
-    its two ends' overlap intervals. A plan that ends inside a zone is never clear of a phantom:
-    the phantom set arrives eventually.
+    A candidate is admissible when one of its two plans (:func:`plan_positions`: held, or held
+    for one step and then braking at a_min) is clear at every zone at once
+    (:func:`plans_clear`), checked on a 0.05 s grid over 10 s.
 
     Args:
         s0, v0: ego centre arc length (m) and speed (m/s).
@@ -149,30 +217,9 @@ def admissible(s0: float, v0: float, cands: np.ndarray, gates: list[Gate] | tupl
         v_max: the ego model's speed limit (m/s).
     """
     cands = np.asarray(cands, dtype=float)
-    ok = np.ones((2, len(cands)), dtype=bool)
     t = np.arange(0.0, _CHECK_HORIZON_S + 0.5 * _CHECK_DT_S, _CHECK_DT_S)
     s = plan_positions(s0, v0, cands, t, dt, a_min, v_max)  # (2, C, T)
-    look = s
-    if v0 <= 1e-3:  # standing: it may stay where SUMO let it come to rest
-        look = np.where(np.abs(s - s0) <= 1e-9, s - _STANDING_TOL_M, s)
-    cell = np.floor(look * (1.0 / GRID_M)).astype(np.int64)
-    for g, ag in zip(gates, agents, strict=True):
-        lo, hi = g.lookup_cells(cell)
-        lo_p = np.minimum(lo[..., :-1], lo[..., 1:])  # per step [t_j, t_j+1]
-        hi_p = np.maximum(hi[..., :-1], hi[..., 1:])
-        live = (s[..., :-1] < g.clear_s) & (lo_p <= hi_p)  # before clearing, in overlap reach
-        bad = np.zeros(ok.shape, dtype=bool)
-        if np.isfinite(ag.phantom_front_s):
-            front = ag.phantom_front_s + ag.phantom_speed_mps * t[1:]
-            bad |= np.any(live & (front >= lo_p), axis=-1)
-            # still inside the zone at the end: the phantom set gets there eventually
-            lo_end, hi_end = lo[..., -1], hi[..., -1]
-            bad |= (s[..., -1] < g.clear_s) & (lo_end <= hi_end)
-        for s_o, v_o in ag.observed:
-            o = s_o + v_o * t
-            bad |= np.any(live & (o[1:] >= lo_p) & (o[:-1] <= hi_p), axis=-1)
-        ok &= ~bad
-    return ok.any(axis=0)
+    return plans_clear(s, t, gates, agents, s0, v0).any(axis=0)
 
 
 def held_then_brake(s0: float, v0: float, a: np.ndarray, hold_s: float, a_brake: float,
@@ -218,7 +265,7 @@ class LeadingEdgePlanner(Planner):
         a_min, a_max, v_max = cfg.ego.accel_min_mps2, cfg.ego.accel_max_mps2, cfg.ego.speed_max_mps
         len_o = cfg.traffic.length_m
         v_ph = lcfg.phantom_speed_mps
-        u_d = desired_accel(ego.front_s_m, ego.speed_mps, route.stop_s, cfg.desired, a_min)
+        u_d = desired_for(obs, cfg.desired, cfg.ego.accel_min_mps2)
         gates = gates_for_route(obs.roadmap, route, ego.length_m, ego.width_m, len_o,
                                 cfg.traffic.width_m, lcfg.margin_m)
         # a zone the ego has cleared is irrelevant; one it is inside must still be cleared

@@ -1,12 +1,13 @@
-"""The naive reference (SPEC §7): u_d, braking only for OBSERVED vehicles on a constant-velocity
-time-gap check at the conflict zones. It has no notion of what may hide behind a building."""
+"""The naive reference (SPEC §7): u_d (which follows an observed leader), braking only for OBSERVED
+vehicles on a constant-velocity time-gap check at the conflict zones. It has no notion of what may
+hide behind a building."""
 
 from __future__ import annotations
 
 from ..network import Movement
 from .base import Command, Observation, Planner
 from .conflicts import ConflictZone, zones_for_route
-from .desired import desired_accel
+from .desired import desired_for
 
 
 def occupancy_window(s_now: float, speed: float, s_in: float, s_out: float
@@ -36,8 +37,7 @@ class NaivePlanner(Planner):
         cfg = self.config
         ego = obs.ego
         route: Movement = obs.route
-        u_d = desired_accel(ego.front_s_m, ego.speed_mps, route.stop_s, cfg.desired,
-                            cfg.ego.accel_min_mps2)
+        u_d = desired_for(obs, cfg.desired, cfg.ego.accel_min_mps2)
         zones = zones_for_route(obs.roadmap, route, ego.length_m, ego.width_m,
                                 cfg.traffic.length_m, cfg.traffic.width_m)
         gap = cfg.naive.time_gap_s
@@ -45,6 +45,8 @@ class NaivePlanner(Planner):
         accel = u_d
         conflict = False
         for veh in obs.observed:
+            if route.s_of(veh.lane_id, veh.lane_pos_m) is not None:
+                continue  # on the ego's own lanes: a leader (u_d follows it) or a follower
             for z, s_o in candidate_zones(zones, veh.lane_id, veh.lane_pos_m, veh.length_m):
                 w_o = occupancy_window(s_o, veh.speed_mps, z.other_s_in, z.other_s_out)
                 w_e = occupancy_window(ego.s_m, v_e, z.ego_s_in, z.ego_s_out)

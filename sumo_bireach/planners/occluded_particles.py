@@ -22,7 +22,7 @@ from ..geometry.footprint import pairwise_overlap, rectangle_corners
 from ..network import Movement, RoadMap
 from .base import Command, Observation, Planner
 from .conflicts import GRID_M, ConflictZone, zones_for_route
-from .desired import desired_accel
+from .desired import desired_for
 from .lane_visibility import PathVisibility, path_visibility
 from .naive import candidate_zones
 from .particles import (
@@ -222,7 +222,7 @@ class OccludedParticlesPlanner(Planner):
         rng = self.rng
         a_min, a_max, v_max = cfg.ego.accel_min_mps2, cfg.ego.accel_max_mps2, cfg.ego.speed_max_mps
         n = ocfg.particles
-        u_d = desired_accel(ego.front_s_m, ego.speed_mps, route.stop_s, cfg.desired, a_min)
+        u_d = desired_for(obs, cfg.desired, cfg.ego.accel_min_mps2)
         tables = overlap_tables(obs.roadmap, route, ego.length_m, ego.width_m,
                                 cfg.traffic.length_m, cfg.traffic.width_m, ocfg.margin_m)
 

@@ -10,6 +10,7 @@ from .base import Planner
 # name -> (module, class). The order is the order of reports.
 KNOWN = {
     "bireach": ("bireach", "BireachPlanner"),
+    "bireach-plus": ("bireach_plus", "BireachPlusPlanner"),
     "leading-edge": ("leading_edge", "LeadingEdgePlanner"),
     "occluded-particles": ("occluded_particles", "OccludedParticlesPlanner"),
     "naive": ("naive", "NaivePlanner"),
@@ -24,6 +25,33 @@ def available() -> list[str]:
         if importlib.util.find_spec(f"{__package__}.{mod}") is not None:
             out.append(name)
     return out
+
+
+def planner_source(cls: type | None, name: str) -> str:
+    """Where a planner's code comes from, for result rows: ``sumo-bireach VERSION`` for the
+    built-in ones, else ``module:Class (distribution VERSION)`` (the distribution that installed
+    the module, when there is one)."""
+    from importlib import metadata
+
+    from .. import __version__
+
+    if cls is None:
+        try:
+            cls = planner_class(name)
+        except InputError:
+            return ""
+    module = cls.__module__
+    if module == __package__ or module.startswith(__package__ + "."):
+        return f"sumo-bireach {__version__}"
+    top = module.split(".")[0]
+    dists = metadata.packages_distributions().get(top, [])
+    where = ""
+    if dists:
+        try:
+            where = f" ({dists[0]} {metadata.version(dists[0])})"
+        except metadata.PackageNotFoundError:  # pragma: no cover
+            where = f" ({dists[0]})"
+    return f"{module}:{cls.__qualname__}{where}"
 
 
 def planner_class(name: str) -> type[Planner]:

@@ -49,6 +49,7 @@ NETWORKS_ROOT = Path("networks")
 WARMUP_CALLS = 10
 # Particle count of each particle planner: (config section, key).
 PARTICLE_PLANNERS = {"bireach": ("bireach", "particles"),
+                     "bireach-plus": ("bireach", "particles"),
                      "occluded-particles": ("occluded_particles", "particles")}
 RECORD_BEFORE_STOP_M = 1.0
 

@@ -23,7 +23,7 @@ from ..geometry.footprint import overlap_matrix, rectangle_corners
 from ..geometry.visibility import Visibility, compute_visibility
 from ..network import RoadMap
 from ..planners.base import Command, EgoObs, Observation, TrueVehicle, VehicleObs
-from ..planners.registry import planner_class
+from ..planners.registry import planner_class, planner_source
 from ..scenario import Scenario, validate_scenario
 from ..sim.session import SumoSession, VehicleState, WorldSnapshot
 from ..sumo_tools import sumo_version
@@ -34,10 +34,11 @@ ABRUPT_BRAKE_MPS2 = 3.0
 # The columns of runs.csv (SPEC §8), in order. Timing columns end in _ms or start with wall_.
 RESULT_COLUMNS = (
     "network", "scenario_index", "root_seed", "planner", "ego_movement", "ego_direction",
-    "n_others", "feasible", "outcome", "time_to_goal_s", "sim_time_s", "terminal_speed_mps",
-    "max_decel_mps2", "abrupt_brakes", "max_jerk_mps3", "min_distance_m", "collision_other",
-    "collision_other_observed", "collision_time_s", "error", "steps", "planner_mean_ms",
-    "planner_p95_ms", "wall_time_s", "sumo_version", "package_version", "config_hash",
+    "n_others", "traffic_model", "feasible", "outcome", "time_to_goal_s", "sim_time_s",
+    "terminal_speed_mps", "max_decel_mps2", "abrupt_brakes", "max_jerk_mps3", "min_distance_m",
+    "collision_other", "collision_other_observed", "collision_time_s", "error", "steps",
+    "planner_mean_ms", "planner_p95_ms", "wall_time_s", "sumo_version", "package_version",
+    "planner_source", "config_hash",
 )
 
 TRACE_COLUMNS = ("t_s", "ego_s_m", "ego_x_m", "ego_y_m", "speed_mps", "accel_mps2",
@@ -156,8 +157,9 @@ def base_row(scenario: Scenario, planner: str, rm: RoadMap, config: Config) -> d
         "root_seed": scenario.root_seed, "planner": planner,
         "ego_movement": scenario.ego.movement_id,
         "ego_direction": route.direction if route else "",
-        "n_others": len(scenario.others), "sumo_version": sumo_version(),
-        "package_version": __version__, "config_hash": config.hash(),
+        "n_others": len(scenario.others), "traffic_model": config.traffic.model.value,
+        "sumo_version": sumo_version(), "package_version": __version__,
+        "config_hash": config.hash(),
     }
 
 
@@ -189,6 +191,8 @@ def run_episode(rm: RoadMap, scenario: Scenario, planner_name: str, config: Conf
         row["wall_time_s"] = round(time.perf_counter() - wall0, 4)
         result = EpisodeResult(row)
     result.row["feasible"] = feasible
+    if not result.row.get("planner_source"):
+        result.row["planner_source"] = planner_source(planner_factory, planner_name)
     return result
 
 

@@ -93,7 +93,8 @@ def bare_error_row(task: Task, config: Config, message: str) -> dict[str, Any]:
     row.update(network=task.network, scenario_index=task.index, root_seed=task.root_seed,
                planner=task.planner, feasible=task.feasible, outcome="error",
                error=message.replace("\n", " ")[:500], steps=0, sumo_version=sumo_version(),
-               package_version=__version__, config_hash=config.hash())
+               package_version=__version__, config_hash=config.hash(),
+               traffic_model=config.traffic.model.value)
     return row
 
 

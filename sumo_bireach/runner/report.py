@@ -1,38 +1,60 @@
 """summary.csv and table.md from the rows of a runs.csv; ``sumo-bireach report``.
 
 Both files are pure functions of runs.csv (the sweep writes them with these same functions when
-it ends), so ``report`` rebuilds them byte for byte. Definitions:
+it ends; the bootstrap's generator has a fixed seed), so ``report`` rebuilds them byte for byte.
+Definitions:
 
-- rates (``*_rate``) are shares of ALL runs of a (network, planner), errors included, so that
-  goal + collision + timeout + error = 1;
-- means of terminal speed, maximum deceleration and abrupt brakes are over the runs that did not
-  fail (``error`` rows have no values); the mean time to goal is over ``goal`` runs;
+- rates (``*_rate``) are shares of the runs that FINISHED (not ``error``), so that goal +
+  collision + timeout = 1; the errors are counted beside them. A network whose runs all failed
+  has no rate: it is neither a zero-collision network nor part of the median;
+- means of terminal speed, maximum deceleration and abrupt brakes are over finished runs; the
+  mean time to goal is over ``goal`` runs;
 - table.md follows the paper's Table 1: per planner, the median over intersections of the
-  per-intersection collision rate, and how many intersections had no collision at all.
+  per-intersection collision rate and how many intersections had no collision, each with a 95%
+  two-stage bootstrap interval (networks, then runs within them), the pooled rate with its
+  interval, and the avoidable collision rate (collisions in feasible scenarios);
+- the paired comparisons take the scenarios that both planners finished: how many collide (or
+  reach the goal) under both, under one only, under neither, the exact McNemar p-value of the
+  discordant pairs, and per network which planner had fewer collisions.
 """
 
 from __future__ import annotations
 
+import csv
+import io
+import json
 import math
 import statistics
 from collections import defaultdict
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
+from ..errors import InputError
 from ..planners.registry import KNOWN
-from .results import RUNS_CSV, atomic_write_text, read_rows
+from .results import atomic_write_text, read_rows
+from .stats import bootstrap_rates, mcnemar_exact, wilson
 
 SUMMARY_CSV = "summary.csv"
 TABLE_MD = "table.md"
+ALL = "ALL"  # the network column of a planner's totals in summary.csv
 SUMMARY_COLUMNS = (
-    "network", "planner", "runs", "goal_rate", "collision_rate", "timeout_rate", "error_rate",
-    "avoidable_collision_rate", "infeasible_scenarios", "unobserved_collision_rate",
-    "mean_terminal_speed_mps", "mean_time_to_goal_s",
-    "mean_max_decel_mps2", "mean_abrupt_brakes", "mean_planner_ms",
+    "network", "planner", "runs", "finished", "errors", "goal_rate", "collision_rate",
+    "collision_rate_lo", "collision_rate_hi", "timeout_rate", "avoidable_collision_rate",
+    "infeasible_scenarios", "unobserved_collision_rate", "median_collision_rate",
+    "median_collision_rate_lo", "median_collision_rate_hi", "zero_collision_networks",
+    "zero_collision_networks_lo", "zero_collision_networks_hi", "mean_terminal_speed_mps",
+    "mean_time_to_goal_s", "mean_max_decel_mps2", "mean_abrupt_brakes", "mean_planner_ms",
 )
 OUTCOMES = ("goal", "collision", "timeout", "error")
 BASELINES = {"leading-edge": "Orzechowski et al. 2018",
              "occluded-particles": "Yu et al. 2019"}
+# The comparisons table.md shows when both planners are in the runs: each against naive, and
+# the ones the discussion needs.
+DEFAULT_PAIRS = (("bireach", "naive"), ("bireach-plus", "naive"),
+                 ("occluded-particles", "naive"), ("leading-edge", "naive"),
+                 ("bireach-plus", "bireach"), ("bireach", "occluded-particles"),
+                 ("bireach-plus", "occluded-particles"))
 
 
 def planner_order(names: Iterable[str]) -> list[str]:
@@ -57,12 +79,12 @@ def _mean(xs: Sequence[float]) -> float | None:
 
 
 def _fmt(x: float | None, digits: int = 6) -> str:
-    return "" if x is None else f"{x:.{digits}f}"
+    return "" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
 
 
-def _pct(x: float | None) -> str:
-    """A rate in [0, 1] as a percentage with 2 decimals ("" for none)."""
-    return _fmt(None if x is None else 100.0 * x, 2)
+def _pct(x: float | None, digits: int = 2) -> str:
+    """A rate in [0, 1] as a percentage ("" for none)."""
+    return _fmt(None if x is None else 100.0 * x, digits)
 
 
 def _group(rows: Iterable[Mapping[str, str]], *cols: str) -> dict[tuple, list[Mapping[str, str]]]:
@@ -72,23 +94,25 @@ def _group(rows: Iterable[Mapping[str, str]], *cols: str) -> dict[tuple, list[Ma
     return groups
 
 
-def _stats(rows: Sequence[Mapping[str, str]]) -> dict[str, float | int | None]:
-    n = len(rows)
-    counts = {o: sum(1 for r in rows if r["outcome"] == o) for o in OUTCOMES}
+def _stats(rows: Sequence[Mapping[str, str]]) -> dict[str, Any]:
+    """Counts and rates of one group of rows (rates over the finished runs)."""
     ok = [r for r in rows if r["outcome"] != "error"]
-    unobserved = sum(1 for r in rows if r["outcome"] == "collision"
-                     and r.get("collision_other_observed") == "false")
-    avoidable = sum(1 for r in rows if r["outcome"] == "collision"
-                    and r.get("feasible") == "true")
+    n = len(ok)
+    counts = {o: sum(1 for r in rows if r["outcome"] == o) for o in OUTCOMES}
+    coll = [r for r in ok if r["outcome"] == "collision"]
+    unobserved = sum(1 for r in coll if r.get("collision_other_observed") == "false")
+    avoidable = sum(1 for r in coll if r.get("feasible") == "true")
     infeasible = len({(r["network"], r["scenario_index"]) for r in rows
                       if r.get("feasible") == "false"})
+    lo, hi = wilson(counts["collision"], n)
     return {
-        "runs": n,
-        **{f"{o}_rate": counts[o] / n if n else None for o in OUTCOMES},
+        "runs": len(rows), "finished": n, "errors": counts["error"],
+        **{f"{o}_rate": counts[o] / n if n else None for o in OUTCOMES if o != "error"},
+        "collision_rate_lo": lo if n else None, "collision_rate_hi": hi if n else None,
+        "collisions": counts["collision"], "goals": counts["goal"],
+        "avoidable_collisions": avoidable,
         "avoidable_collision_rate": avoidable / n if n else None,
         "infeasible_scenarios": infeasible,
-        "collisions": counts["collision"],
-        "errors": counts["error"],
         "unobserved_collisions": unobserved,
         "unobserved_collision_rate": unobserved / n if n else None,
         "mean_terminal_speed_mps": _mean(_floats(ok, "terminal_speed_mps")),
@@ -100,25 +124,64 @@ def _stats(rows: Sequence[Mapping[str, str]]) -> dict[str, float | int | None]:
     }
 
 
+def planner_totals(rows: Sequence[Mapping[str, str]], seed_offset: int = 0) -> dict[str, Any]:
+    """A planner's headline numbers over all its networks, with bootstrap intervals."""
+    per_net = _group(rows, "network")
+    finished = {k[0]: _stats(g) for k, g in sorted(per_net.items())}
+    rated = {k: s for k, s in finished.items() if s["finished"]}
+    coll = [s["collision_rate"] for s in rated.values()]
+    st = _stats(rows)
+    ci = bootstrap_rates([s["collisions"] for s in rated.values()],
+                         [s["finished"] for s in rated.values()],
+                         seed=_seed(seed_offset))
+    st.update(
+        networks=len(per_net), networks_rated=len(rated),
+        median_collision_rate=statistics.median(coll) if coll else None,
+        median_collision_rate_lo=ci.median[0] if coll else None,
+        median_collision_rate_hi=ci.median[1] if coll else None,
+        zero_collision_networks=sum(1 for c in coll if c == 0),
+        zero_collision_networks_lo=ci.zero[0] if coll else None,
+        zero_collision_networks_hi=ci.zero[1] if coll else None,
+        # over all networks, the pooled rate's interval is the bootstrap's, not Wilson's
+        collision_rate_lo=ci.pooled[0] if coll else None,
+        collision_rate_hi=ci.pooled[1] if coll else None)
+    return st
+
+
+def _seed(offset: int) -> int:
+    from .stats import BOOTSTRAP_SEED
+
+    return BOOTSTRAP_SEED + offset
+
+
 def summarize(rows: Iterable[Mapping[str, str]]) -> list[dict[str, str]]:
-    """One formatted summary row per (network, planner), sorted by network then planner order."""
+    """One formatted summary row per (network, planner), sorted by network then planner order,
+    then one ``ALL`` row per planner with its totals and bootstrap intervals."""
+    rows = list(rows)
     groups = _group(rows, "network", "planner")
     order = planner_order(p for _, p in groups)
     out = []
     for (net, planner) in sorted(groups, key=lambda k: (k[0], order.index(k[1]))):
-        st = _stats(groups[(net, planner)])
-        rec = {"network": net, "planner": planner, "runs": str(st["runs"])}
-        for c in SUMMARY_COLUMNS[3:]:
-            rec[c] = (str(st[c]) if c == "infeasible_scenarios" else
-                      _fmt(st[c], 4 if c.endswith("_ms") else 6))  # type: ignore[arg-type]
-        out.append(rec)
+        out.append(_format_summary(net, planner, _stats(groups[(net, planner)])))
+    by_planner = _group(rows, "planner")
+    for i, planner in enumerate(order):
+        out.append(_format_summary(ALL, planner, planner_totals(by_planner[(planner,)], i)))
     return out
 
 
-def summary_csv_text(rows: Iterable[Mapping[str, str]]) -> str:
-    import csv
-    import io
+def _format_summary(net: str, planner: str, st: dict[str, Any]) -> dict[str, str]:
+    rec = {"network": net, "planner": planner}
+    for c in SUMMARY_COLUMNS[2:]:
+        v = st.get(c)
+        if c in ("runs", "finished", "errors", "infeasible_scenarios",
+                 "zero_collision_networks"):
+            rec[c] = "" if v is None else str(v)
+        else:
+            rec[c] = _fmt(v, 4 if c.endswith("_ms") else 6)
+    return rec
 
+
+def summary_csv_text(rows: Iterable[Mapping[str, str]]) -> str:
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=SUMMARY_COLUMNS, lineterminator="\n")
     w.writeheader()
@@ -131,53 +194,153 @@ def _distinct(rows: Iterable[Mapping[str, str]], col: str) -> str:
     return ", ".join(vals) if vals else "unknown"
 
 
-def table_markdown(rows: Sequence[Mapping[str, str]]) -> str:
-    """The headline table (the paper's Table 1 form) with its footnotes, as Markdown."""
-    by_planner = _group(rows, "planner")
+# --- paired comparisons -------------------------------------------------------------------------
+
+
+def compare(rows: Sequence[Mapping[str, str]], a: str, b: str) -> dict[str, Any]:
+    """The paired comparison of planners ``a`` and ``b`` over the scenarios both finished."""
+    ra = {(r["network"], r["scenario_index"]): r for r in rows
+          if r["planner"] == a and r["outcome"] != "error"}
+    rb = {(r["network"], r["scenario_index"]): r for r in rows
+          if r["planner"] == b and r["outcome"] != "error"}
+    keys = sorted(set(ra) & set(rb))
+    out: dict[str, Any] = {"a": a, "b": b, "scenarios": len(keys)}
+    for what in ("collision", "goal"):
+        both = sum(1 for k in keys if ra[k]["outcome"] == what and rb[k]["outcome"] == what)
+        only_a = sum(1 for k in keys if ra[k]["outcome"] == what and rb[k]["outcome"] != what)
+        only_b = sum(1 for k in keys if ra[k]["outcome"] != what and rb[k]["outcome"] == what)
+        out[what] = {"both": both, "only_a": only_a, "only_b": only_b,
+                     "neither": len(keys) - both - only_a - only_b,
+                     "p_mcnemar": mcnemar_exact(only_a, only_b)}
+    per_net: dict[str, list[int]] = defaultdict(lambda: [0, 0])
+    for k in keys:
+        per_net[k[0]][0] += ra[k]["outcome"] == "collision"
+        per_net[k[0]][1] += rb[k]["outcome"] == "collision"
+    out["networks"] = {"a_fewer": sum(1 for x, y in per_net.values() if x < y),
+                       "b_fewer": sum(1 for x, y in per_net.values() if y < x),
+                       "equal": sum(1 for x, y in per_net.values() if x == y)}
+    return out
+
+
+def _p(p: float) -> str:
+    return f"{p:.2g}" if p < 0.01 else f"{p:.3f}"
+
+
+def compare_markdown(results: Sequence[dict[str, Any]]) -> str:
+    """The paired comparisons as one Markdown table."""
     lines = [
-        ("| Planner | Median collision rate (%) | Zero-collision intersections "
-         "| Mean terminal speed (m/s) | Goal rate (%) | Mean max. deceleration (m/s²) "
-         "| Abrupt brakes per run | Collision rate, all runs (%) "
-         "| Avoidable collision rate (%) "
-         "| Collisions (with a never-observed vehicle) | Infeasible scenarios | Runs | Errors |"),
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        ("| A | B | Scenarios | Collide: both | only A | only B | neither | McNemar p "
+         "| Goal: both | only A | only B | McNemar p | Networks: A fewer collisions "
+         "| B fewer | equal |"),
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
-    for planner in planner_order(k[0] for k in by_planner):
-        prow = by_planner[(planner,)]
-        per_net = _group(prow, "network")
-        coll = [_stats(g)["collision_rate"] for g in per_net.values()]
-        zero = sum(1 for c in coll if c == 0)
-        st = _stats(prow)
-        med = statistics.median(coll) if coll else None
+    for c in results:
+        col, goal, nets = c["collision"], c["goal"], c["networks"]
         lines.append(
-            f"| {planner} | {_pct(med)} "
-            f"| {zero} out of {len(per_net)} | {_fmt(st['mean_terminal_speed_mps'], 2)} "
-            f"| {_pct(st['goal_rate'])} "
+            f"| {c['a']} | {c['b']} | {c['scenarios']} | {col['both']} | {col['only_a']} "
+            f"| {col['only_b']} | {col['neither']} | {_p(col['p_mcnemar'])} | {goal['both']} "
+            f"| {goal['only_a']} | {goal['only_b']} | {_p(goal['p_mcnemar'])} "
+            f"| {nets['a_fewer']} | {nets['b_fewer']} | {nets['equal']} |")
+    return "\n".join(lines) + "\n"
+
+
+def default_pairs(planners: Iterable[str]) -> list[tuple[str, str]]:
+    present = set(planners)
+    return [(a, b) for a, b in DEFAULT_PAIRS if a in present and b in present]
+
+
+# --- the headline table -------------------------------------------------------------------------
+
+
+def _ci(lo: float | None, hi: float | None, pct: bool = True) -> str:
+    if lo is None or hi is None:
+        return ""
+    return f"[{_pct(lo)}, {_pct(hi)}]" if pct else f"[{lo:.0f}, {hi:.0f}]"
+
+
+def table_data(rows: Sequence[Mapping[str, str]]) -> dict[str, Any]:
+    """Everything table.md and ``report --json`` show: per planner its totals, and the paired
+    comparisons of :data:`DEFAULT_PAIRS`."""
+    by_planner = _group(rows, "planner")
+    planners = planner_order(k[0] for k in by_planner)
+    totals = {p: planner_totals(by_planner[(p,)], i) for i, p in enumerate(planners)}
+    comparisons = [compare(rows, a, b) for a, b in default_pairs(planners)]
+    return {"planners": totals, "comparisons": comparisons}
+
+
+def table_markdown(rows: Sequence[Mapping[str, str]],
+                   data: dict[str, Any] | None = None) -> str:
+    """The headline table (the paper's Table 1 form) with its footnotes, as Markdown."""
+    data = data or table_data(rows)
+    lines = [
+        ("| Planner | Median collision rate (%) [95% CI] | Zero-collision intersections "
+         "[95% CI] | Collision rate, all runs (%) [95% CI] | Avoidable collision rate (%) "
+         "| Goal rate (%) | Mean terminal speed (m/s) | Runs | Errors |"),
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for planner, st in data["planners"].items():
+        lines.append(
+            f"| {planner} | {_pct(st['median_collision_rate'])} "
+            f"{_ci(st['median_collision_rate_lo'], st['median_collision_rate_hi'])} "
+            f"| {st['zero_collision_networks']} out of {st['networks_rated']} "
+            f"{_ci(st['zero_collision_networks_lo'], st['zero_collision_networks_hi'], False)} "
+            f"| {_pct(st['collision_rate'])} "
+            f"{_ci(st['collision_rate_lo'], st['collision_rate_hi'])} "
+            f"| {_pct(st['avoidable_collision_rate'])} | {_pct(st['goal_rate'])} "
+            f"| {_fmt(st['mean_terminal_speed_mps'], 2)} | {st['runs']} | {st['errors']} |")
+    lines += [
+        "",
+        ("| Planner | Timeout rate (%) | Mean time to goal (s) | Mean max. deceleration (m/s²) "
+         "| Abrupt brakes per run | Collisions (with a never-observed vehicle) "
+         "| Infeasible scenarios |"),
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for planner, st in data["planners"].items():
+        lines.append(
+            f"| {planner} | {_pct(st['timeout_rate'])} | {_fmt(st['mean_time_to_goal_s'], 2)} "
             f"| {_fmt(st['mean_max_decel_mps2'], 2)} | {_fmt(st['mean_abrupt_brakes'], 2)} "
-            f"| {_pct(st['collision_rate'])} | {_pct(st['avoidable_collision_rate'])} "
             f"| {st['collisions']} ({st['unobserved_collisions']}) "
-            f"| {st['infeasible_scenarios']} | {st['runs']} | {st['errors']} |")
+            f"| {st['infeasible_scenarios']} |")
+    if data["comparisons"]:
+        lines += ["", "Paired comparisons (the scenarios both planners finished):", "",
+                  compare_markdown(data["comparisons"]).rstrip()]
     nets = _group(rows, "network")
     per_net_counts = sorted({len({r["scenario_index"] for r in g}) for g in nets.values()})
     scen = (f"{per_net_counts[0]}" if len(per_net_counts) == 1
             else f"{per_net_counts[0]}–{per_net_counts[-1]}") if per_net_counts else "0"
-    baselines = " and ".join(f"`{k}` ({v})" for k, v in BASELINES.items())
+    present = set(data["planners"])
+    baselines = [f"`{k}` ({v})" for k, v in BASELINES.items() if k in present]
+    refs = [f"`{k}`" for k in ("naive", "oracle") if k in present]
+    notes = []
+    if baselines:
+        notes.append(f"The baseline{'s' if len(baselines) > 1 else ''} "
+                     f"{' and '.join(baselines)} {'are' if len(baselines) > 1 else 'is a'} "
+                     f"reimplementation{'s' if len(baselines) > 1 else ''} from the papers' "
+                     "descriptions, not the authors' code.")
+    if refs:
+        verb = "are references" if len(refs) > 1 else "is a reference"
+        tail = "; `oracle` sees hidden vehicles and the future." if "oracle" in present else "."
+        notes.append(f"{' and '.join(refs)} {verb}{tail}")
+    if "bireach-plus" in present:
+        notes.append("`bireach-plus` is ours, beyond the paper.")
     lines += [
         "",
-        ("Collision rate: collisions over all runs of a planner at one intersection; the median "
-         "is taken over intersections; the all-runs rate pools every intersection's runs. "
-         "Avoidable: collisions in scenarios that the exact oracle's search calls feasible (a "
-         "collision-free plan to the goal exists), over all runs. Infeasible scenarios: those "
-         "with no such plan (the same for every planner). "
-         "Collisions in brackets: those with a vehicle the ego never observed before the impact. "
-         "Terminal speed: the ego's speed when the run ended (goal, "
-         "collision or timeout), averaged over all runs that did not fail."),
+        ("Rates are over the runs that finished (errors are counted apart and retried on a "
+         "rerun). Collision rate: collisions over the finished runs of a planner at one "
+         "intersection; the median is taken over intersections (those with a finished run); "
+         "the all-runs rate pools every intersection's runs. Intervals: 95% two-stage "
+         "bootstrap (intersections, then runs within them; fixed seed). Avoidable: collisions "
+         "in scenarios that the exact oracle's search calls feasible (a collision-free plan "
+         "to the goal exists), over the finished runs. Infeasible scenarios: those with no "
+         "such plan (the same for every planner). Collisions in brackets: those with a vehicle "
+         "the ego never observed before the impact. Terminal speed: the ego's speed when the "
+         "run ended (goal, collision or timeout)."),
         "",
-        (f"The baselines {baselines} are reimplementations from the papers' descriptions, not "
-         "the authors' code. `naive` and `oracle` are references; `oracle` sees hidden vehicles."),
+        " ".join(notes),
         "",
         (f"Intersections: {len(nets)}; scenarios per intersection: {scen}; "
          f"root seed: {_distinct(rows, 'root_seed')}; "
+         f"traffic: {_distinct(rows, 'traffic_model')}; "
          f"config hash: {_distinct(rows, 'config_hash')}; "
          f"SUMO {_distinct(rows, 'sumo_version')}; "
          f"sumo-bireach {_distinct(rows, 'package_version')}."),
@@ -196,18 +359,65 @@ def write_reports(rows: Sequence[Mapping[str, str]], out_dir: Path) -> tuple[Pat
     return summary_path, table_path, table
 
 
+def find_runs(results: Path) -> Path:
+    """The runs file of a results folder: runs.csv, or its compressed form runs.csv.gz."""
+    results = Path(results)
+    for name in ("runs.csv", "runs.csv.gz"):
+        if (results / name).is_file():
+            return results / name
+    if results.is_file():
+        return results
+    raise InputError(f"no runs.csv (or runs.csv.gz) found in {results}")
+
+
+def _pairs_arg(specs: Sequence[str], planners: set[str]) -> list[tuple[str, str]]:
+    pairs = []
+    for spec in specs:
+        names = [s.strip() for s in spec.split(",")]
+        if len(names) != 2 or not all(names):
+            raise InputError(f"--compare {spec!r}: expected two planners, A,B")
+        for n in names:
+            if n not in planners:
+                raise InputError(f"--compare: planner {n!r} is not in the runs "
+                                 f"({', '.join(planner_order(planners))})")
+        pairs.append((names[0], names[1]))
+    return pairs
+
+
 def report_command(args, cfg) -> int:
-    """``sumo-bireach report DIR [--out DIR]``: summary.csv, table.md and PNGs from runs.csv."""
+    """``sumo-bireach report DIR [--out DIR] [--compare A,B] [--json]``: summary.csv, table.md
+    and PNGs from runs.csv (or runs.csv.gz)."""
     results = Path(args.results)
-    out = Path(args.out) if args.out is not None else results
-    rows = read_rows(results / RUNS_CSV)
+    runs_path = find_runs(results)
+    out = Path(args.out) if getattr(args, "out", None) is not None else \
+        (results if results.is_dir() else results.parent)
+    rows = read_rows(runs_path)
+    if not rows:
+        raise InputError(f"{runs_path}: no runs")
+    planners = {r["planner"] for r in rows}
+    pairs = _pairs_arg(getattr(args, "compare", None) or [], planners)
     summary_path, table_path, table = write_reports(rows, out)
     from ..viz.report_plots import draw_report_plots
 
     pngs = draw_report_plots(rows, out)
+    extra = [compare(rows, a, b) for a, b in pairs]
+    if getattr(args, "json", False):
+        data = table_data(rows)
+        data["compare"] = extra
+        print(json.dumps(data, sort_keys=True, default=_json_default))
+        return 0
     print(table, end="")
+    if extra:
+        print()
+        print(compare_markdown(extra), end="")
     print()
-    print(f"{len(rows)} runs from {results / RUNS_CSV}")
+    print(f"{len(rows)} runs from {runs_path}")
     for p in (summary_path, table_path, *pngs):
         print(f"wrote {p}")
     return 0
+
+
+def _json_default(x):
+    if isinstance(x, float) and math.isnan(x):
+        return None
+    return str(x)

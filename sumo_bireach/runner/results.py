@@ -14,6 +14,7 @@ what lets a line be a row.
 from __future__ import annotations
 
 import csv
+import gzip
 import io
 import math
 import os
@@ -70,7 +71,7 @@ class RunsTable:
 
     lines: dict[RunKey, str] = field(default_factory=dict)
     torn_bytes: int = 0  # size of a dropped incomplete last line
-    duplicates: int = 0  # repeated keys (the first one is kept)
+    duplicates: int = 0  # repeated keys (the last one is kept: a retry replaces an error row)
 
     def rows(self) -> list[dict[str, str]]:
         """The rows as ``{column: text}``, sorted by key."""
@@ -93,6 +94,12 @@ def read_runs(path: Path, repair: bool = False) -> RunsTable:
     """
     path = Path(path)
     data = path.read_bytes()
+    if path.suffix == ".gz":
+        try:
+            data = gzip.decompress(data)
+        except (OSError, EOFError) as exc:
+            raise InputError(f"{path}: not a readable gzip file ({exc})") from None
+        repair = False
     table = RunsTable()
     end = data.rfind(b"\n") + 1  # everything after the last newline is a torn write
     table.torn_bytes = len(data) - end
@@ -118,9 +125,9 @@ def read_runs(path: Path, repair: bool = False) -> RunsTable:
             key = row_key(row)
         except ValueError:
             raise InputError(f"{path}:{lineno}: scenario_index is not an integer") from None
-        if key in table.lines:
+        if key in table.lines:  # a retried error row: the later line replaces it
             table.duplicates += 1
-            continue
+            del table.lines[key]
         table.lines[key] = line
     return table
 

@@ -5,7 +5,8 @@ scenarios because a scenario is a function of (network name, root seed, index) o
 to ``DIR/runs.csv`` (a crash-safe journal while running, sorted when done: see ``results.py``),
 ``summary.csv`` and ``table.md`` (``report.py``) and the resolved ``config.toml``.
 
-Resuming: rerunning a command skips every run already in runs.csv. A results folder belongs to
+Resuming: rerunning a command skips every run already in runs.csv, except ``error`` rows, which
+run again (the new row replaces the old one). A results folder belongs to
 ONE config, root seed, SUMO version and package version; a sweep that differs in any of them is
 refused (naming what differs) unless ``--force`` (the old files move to ``DIR/previous/``) or a
 new ``--out``. Networks, scenarios and planners may change freely: more of them extend the sweep
@@ -36,13 +37,22 @@ from .feasibility import (
 )
 from .progress import Progress, format_duration
 from .report import write_reports
-from .results import RUNS_CSV, RunsJournal, atomic_write_text, finalize_runs, format_row, read_runs
+from .results import (
+    RUNS_CSV,
+    RunsJournal,
+    atomic_write_text,
+    finalize_runs,
+    format_row,
+    read_runs,
+    row_key,
+)
 
 CONFIG_TOML = "config.toml"
 PREVIOUS = "previous"
 LOCK_FILE = ".sweep.lock"
 _OWN_FILES = (RUNS_CSV, FEASIBILITY_CSV, "summary.csv", "table.md", CONFIG_TOML,
-              "collision_rate_by_intersection.png", "terminal_speed.png", "outcomes.png")
+              "collision_rate_by_intersection.png", "collision_vs_goal.png", "terminal_speed.png",
+              "outcomes.png")
 
 
 @dataclass(frozen=True)
@@ -225,7 +235,8 @@ def prepare_results(out: Path, config: Config, root_seed: int, force: bool) -> s
                     f"to start over (the old results move to {out / PREVIOUS}) or a new --out")
         if table.torn_bytes:
             read_runs(runs, repair=True)
-        done = set(table.lines)
+        # error rows are retried: their runs are not done
+        done = {row_key(r) for r in rows if r["outcome"] != "error"}
     atomic_write_text(out / CONFIG_TOML, config.to_toml())
     return done
 

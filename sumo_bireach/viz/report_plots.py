@@ -1,5 +1,7 @@
-"""The report's figures from runs.csv rows: collision rate per intersection and planner,
-terminal-speed distributions, outcome shares. Matplotlib with the Agg backend (no display)."""
+"""The report's figures from runs.csv rows: collision rate per intersection and planner (one row
+per intersection, so it reads at 74 networks and at 300), collision rate against goal rate per
+planner with 95% intervals, terminal-speed distributions and outcome shares. Only the planners
+present in the rows appear. Matplotlib with the Agg backend (no display)."""
 
 from __future__ import annotations
 
@@ -12,52 +14,121 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
-from ..runner.report import OUTCOMES, planner_order
+from ..runner.report import BASELINES, OUTCOMES, planner_order, planner_totals
+from ..runner.stats import wilson
 
-NOTE = ("Baselines are reimplementations from the papers' descriptions, "
-        "not the authors' code.")
 OUTCOME_COLOURS = {"goal": "#4c9a2a", "collision": "#c0392b", "timeout": "#e0a000",
                    "error": "#7f7f7f"}
+MARKERS = "osD^vP*X<>"
 
 
-def _save(fig, path: Path) -> Path:
-    fig.text(0.01, 0.005, NOTE, fontsize=7, color="0.35", ha="left", va="bottom")
-    fig.savefig(path, dpi=120)
+def _note(planners: Sequence[str]) -> str:
+    base = [p for p in planners if p in BASELINES]
+    if not base:
+        return ""
+    return (f"{', '.join(base)}: reimplementation{'s' if len(base) > 1 else ''} from the "
+            "papers' descriptions, not the authors' code.")
+
+
+def _save(fig, path: Path, planners: Sequence[str]) -> Path:
+    note = _note(planners)
+    if note:
+        fig.text(0.01, 0.005, note, fontsize=7, color="0.35", ha="left", va="bottom")
+    fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
 
 
+def _style(planners: Sequence[str]) -> dict[str, tuple[str, str]]:
+    cmap = plt.get_cmap("tab10")
+    return {p: (cmap(i % 10), MARKERS[i % len(MARKERS)]) for i, p in enumerate(planners)}
+
+
 def collision_rate_plot(rows: Sequence[Mapping[str, str]], path: Path) -> Path:
-    """Collision rate (%) per intersection (x, sorted by the mean over planners) per planner."""
+    """Collision rate (%, finished runs) per intersection, one row each, sorted by the mean over
+    planners (highest at the top), one marker per planner."""
     counts: dict[tuple[str, str], list[int]] = defaultdict(lambda: [0, 0])
     for r in rows:
+        if r["outcome"] == "error":
+            continue
         c = counts[(r["network"], r["planner"])]
         c[0] += r["outcome"] == "collision"
         c[1] += 1
     planners = planner_order(p for _, p in counts)
-    nets = sorted({n for n, _ in counts})
     rate = {k: 100.0 * c / n for k, (c, n) in counts.items()}
+    nets = sorted({n for n, _ in counts})
 
     def mean_rate(net: str) -> float:
         vals = [rate[(net, p)] for p in planners if (net, p) in rate]
         return sum(vals) / len(vals)
 
     nets.sort(key=lambda n: (mean_rate(n), n))
-    fig, ax = plt.subplots(figsize=(max(6.0, min(24.0, 0.28 * len(nets) + 3)), 4.5))
-    width = 0.8 / max(1, len(planners))
-    for j, p in enumerate(planners):
-        xs = [i + (j - (len(planners) - 1) / 2) * width for i, n in enumerate(nets)
-              if (n, p) in rate]
-        ys = [rate[(n, p)] for n in nets if (n, p) in rate]
-        ax.bar(xs, ys, width=width, label=p)
-    ax.set_xticks(range(len(nets)))
-    ax.set_xticklabels(nets, rotation=90, fontsize=6 if len(nets) > 30 else 8)
-    ax.set_ylabel("collision rate (%)")
-    ax.set_title("Collision rate per intersection")
-    ax.legend(fontsize=8)
-    ax.grid(axis="y", alpha=0.3)
+    style = _style(planners)
+    height = max(3.0, 0.16 * len(nets) + 1.6)
+    fig, ax = plt.subplots(figsize=(7.5, height))
+    for p in planners:
+        ys = [i for i, n in enumerate(nets) if (n, p) in rate]
+        xs = [rate[(n, p)] for n in nets if (n, p) in rate]
+        colour, marker = style[p]
+        ax.scatter(xs, ys, s=18, marker=marker, color=colour, label=p, alpha=0.85, zorder=3)
+    ax.set_yticks(range(len(nets)))
+    ax.set_yticklabels(nets, fontsize=6 if len(nets) > 40 else 8)
+    ax.set_ylim(-0.7, len(nets) - 0.3)
+    ax.set_xlabel("collision rate (%) of the finished runs")
+    ax.set_title(f"Collision rate per intersection ({len(nets)} intersections)")
+    ax.grid(axis="x", alpha=0.3)
+    ax.grid(axis="y", alpha=0.12)
+    ax.legend(fontsize=7, loc="lower right", framealpha=0.9)
+    fig.tight_layout(rect=(0, 0.02, 1, 1))
+    return _save(fig, path, planners)
+
+
+def tradeoff_plot(rows: Sequence[Mapping[str, str]], path: Path,
+                  extra: Sequence[tuple[str, float, float, float, float, float, float]] = (),
+                  curve_label: str = "") -> Path:
+    """Pooled collision rate against goal rate per planner, with 95% intervals (bootstrap over
+    intersections and runs for the collision rate, Wilson for the goal rate). ``extra`` adds
+    points (label, collision, lo, hi, goal, lo, hi; rates in [0, 1]) drawn joined as a curve,
+    e.g. one planner's parameter sweep."""
+    by_planner: dict[str, list[Mapping[str, str]]] = defaultdict(list)
+    for r in rows:
+        by_planner[r["planner"]].append(r)
+    planners = planner_order(by_planner)
+    style = _style(planners)
+    fig, ax = plt.subplots(figsize=(7.0, 5.0))
+    for p in planners:
+        st = planner_totals(by_planner[p])
+        if not st["finished"]:
+            continue
+        g_lo, g_hi = wilson(st["goals"], st["finished"])
+        c, g = 100 * st["collision_rate"], 100 * st["goal_rate"]
+        colour, marker = style[p]
+        ax.errorbar(g, c, xerr=_bars(g, 100 * g_lo, 100 * g_hi),
+                    yerr=_bars(c, 100 * st["collision_rate_lo"], 100 * st["collision_rate_hi"]),
+                    fmt=marker, color=colour, ms=7, capsize=3, label=p, zorder=3)
+    if extra:
+        xs = [100 * e[4] for e in extra]
+        ys = [100 * e[1] for e in extra]
+        ax.plot(xs, ys, "-", color="0.4", lw=1.0, zorder=2, label=curve_label or None)
+        for label, c, c_lo, c_hi, g, g_lo, g_hi in extra:
+            ax.errorbar(100 * g, 100 * c, xerr=_bars(100 * g, 100 * g_lo, 100 * g_hi),
+                        yerr=_bars(100 * c, 100 * c_lo, 100 * c_hi), fmt="o", color="0.4",
+                        ms=4, capsize=2, zorder=2)
+            ax.annotate(label, (100 * g, 100 * c), textcoords="offset points", xytext=(4, 4),
+                        fontsize=7, color="0.3")
+    ax.set_xlabel("goal rate (%)")
+    ax.set_ylabel("collision rate, all finished runs (%)")
+    ax.set_title("Safety against progress (95% intervals)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="upper left", framealpha=0.9)
     fig.tight_layout(rect=(0, 0.03, 1, 1))
-    return _save(fig, path)
+    return _save(fig, path, planners)
+
+
+def _bars(x: float, lo: float, hi: float) -> list[list[float]]:
+    """Error-bar lengths below and above x (a percentile interval may sit beside its point
+    estimate by rounding; never negative)."""
+    return [[max(x - lo, 0.0)], [max(hi - x, 0.0)]]
 
 
 def terminal_speed_plot(rows: Sequence[Mapping[str, str]], path: Path) -> Path:
@@ -67,16 +138,16 @@ def terminal_speed_plot(rows: Sequence[Mapping[str, str]], path: Path) -> Path:
         if r["outcome"] != "error" and r.get("terminal_speed_mps", "") != "":
             speeds[r["planner"]].append(float(r["terminal_speed_mps"]))
     planners = planner_order(speeds)
-    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    fig, ax = plt.subplots(figsize=(max(6.5, 1.1 * len(planners) + 2), 4.2))
     if planners:
         ax.boxplot([speeds[p] for p in planners], showmeans=True)
         ax.set_xticks(range(1, len(planners) + 1))
-        ax.set_xticklabels(planners)
+        ax.set_xticklabels(planners, fontsize=8)
     ax.set_ylabel("terminal speed (m/s)")
     ax.set_title("Terminal speed per planner")
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout(rect=(0, 0.03, 1, 1))
-    return _save(fig, path)
+    return _save(fig, path, planners)
 
 
 def outcome_plot(rows: Sequence[Mapping[str, str]], path: Path) -> Path:
@@ -97,15 +168,16 @@ def outcome_plot(rows: Sequence[Mapping[str, str]], path: Path) -> Path:
     ax.invert_yaxis()
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout(rect=(0, 0.03, 1, 1))
-    return _save(fig, path)
+    return _save(fig, path, planners)
 
 
 def draw_report_plots(rows: Sequence[Mapping[str, str]], out_dir: Path) -> list[Path]:
-    """Write the three report PNGs into out_dir; returns their paths."""
+    """Write the report PNGs into out_dir; returns their paths."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     return [
         collision_rate_plot(rows, out_dir / "collision_rate_by_intersection.png"),
+        tradeoff_plot(rows, out_dir / "collision_vs_goal.png"),
         terminal_speed_plot(rows, out_dir / "terminal_speed.png"),
         outcome_plot(rows, out_dir / "outcomes.png"),
     ]

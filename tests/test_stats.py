@@ -1,0 +1,64 @@
+"""The report's statistics: the exact McNemar test against closed forms, Wilson intervals, and
+the coverage of the two-stage bootstrap on a population whose truth is known."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sumo_bireach.runner.stats import bootstrap_rates, mcnemar_exact, wilson
+
+pytestmark = pytest.mark.unit
+
+
+def test_mcnemar_exact_closed_forms():
+    # 5 discordant pairs all one way: p = 2 * (1/2)^5
+    assert mcnemar_exact(0, 5) == pytest.approx(2 / 32)
+    assert mcnemar_exact(5, 0) == mcnemar_exact(0, 5)  # two-sided, symmetric
+    # 1 against 9: p = 2 * (C(10,0) + C(10,1)) / 2^10
+    assert mcnemar_exact(1, 9) == pytest.approx(2 * 11 / 1024)
+    assert mcnemar_exact(3, 3) == 1.0 and mcnemar_exact(0, 0) == 1.0
+    # 11 fixed, 1 new: the paired study of the issue quotes p = 0.006
+    assert mcnemar_exact(11, 1) == pytest.approx(2 * 13 / 4096)
+    assert round(mcnemar_exact(11, 1), 3) == 0.006
+
+
+def test_wilson_interval_closed_forms():
+    lo, hi = wilson(0, 10)
+    z = 1.959963984540054
+    assert lo == pytest.approx(0.0, abs=1e-12)
+    assert hi == pytest.approx(z * z / (10 + z * z))  # k = 0: z²/(n + z²)
+    lo, hi = wilson(5, 10)
+    assert lo == pytest.approx(1 - hi) and lo < 0.5 < hi  # symmetric about 1/2
+    assert all(math.isnan(x) for x in wilson(0, 0))
+
+
+def test_bootstrap_is_reproducible_and_degenerate_cases():
+    a = bootstrap_rates([1, 0, 3], [100, 100, 100])
+    assert a == bootstrap_rates([1, 0, 3], [100, 100, 100])  # fixed seed: same numbers
+    z = bootstrap_rates([0, 0, 0], [50, 50, 50])
+    assert z.median == (0.0, 0.0) and z.pooled == (0.0, 0.0) and z.zero == (3.0, 3.0)
+
+
+@pytest.mark.parametrize("statistic", ["pooled", "median"])
+def test_bootstrap_intervals_cover_the_truth_about_95_percent(statistic):
+    """A population of intersections whose collision rates are Beta(2, 60) (mean 3.2%); each
+    repetition draws 40 of them and 100 scenarios at each, as a sweep does, and asks whether the
+    interval contains the population's mean rate (pooled, equal runs per network) or its median
+    rate. Over 400 seeded repetitions the share is about 0.95."""
+    rng = np.random.default_rng(7)
+    a, b = 2.0, 60.0
+    truth_mean = a / (a + b)
+    truth_median = float(np.median(rng.beta(a, b, 2_000_000)))
+    hits, reps = 0, 400
+    for rep in range(reps):
+        p = rng.beta(a, b, 40)
+        k = rng.binomial(100, p)
+        ci = bootstrap_rates(k, np.full(40, 100), seed=rep, replicates=1000)
+        lo, hi = ci.pooled if statistic == "pooled" else ci.median
+        truth = truth_mean if statistic == "pooled" else truth_median
+        hits += lo <= truth <= hi
+    share = hits / reps
+    assert 0.90 <= share <= 0.99, share
