@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -74,6 +75,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="keep each arm up to this length in metres (default 100)")
     b.add_argument("--limit", type=int, metavar="K", help="build at most K junctions")
     b.add_argument("--force", action="store_true", help="replace existing network folders")
+    b.add_argument("--keep-edge", action="store_true",
+                   help="also build junctions whose arms or buildings reach beyond the "
+                        "extract's bounds (default: skipped, their data is incomplete)")
     _common(b)
     s = nsub.add_parser("synthetic", help="the synthetic intersection (SPEC §2)")
     s.add_argument("-o", "--out", required=True, type=Path, help="output folder")
@@ -93,7 +97,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--frames", type=int, default=6, help="number of key frames (default 6)")
     r.add_argument("--animate", action="store_true", help="with --plot: also write run.gif")
     r.add_argument("--export-sumo", type=Path, metavar="DIR",
-                   help="write a .sumocfg with network, buildings and routes for sumo-gui")
+                   help="write a .sumocfg that replays the run in sumo / sumo-gui")
+    r.add_argument("--explain", type=Path, metavar="FILE.csv",
+                   help="write the planner's explanation (FRS, BRS with w_s, clusters) per step")
     r.add_argument("--save-scenario", type=Path, metavar="FILE.toml",
                    help="write the scenario to a TOML file")
     _common(r)
@@ -177,7 +183,8 @@ def _dispatch(args) -> int:
         from .netbuild import build_networks
 
         summary = build_networks(args.extracts, args.out, city=args.city,
-                                 arm_length_m=args.arm_length, limit=args.limit, force=args.force)
+                                 arm_length_m=args.arm_length, limit=args.limit, force=args.force,
+                                 keep_edge=args.keep_edge)
         print(summary.format())
         return 0
     if cmd == "run":
@@ -202,6 +209,9 @@ def _dispatch(args) -> int:
         return figures_command(args, cfg)
     if cmd == "config":
         if args.out:
+            from .outputs import check_output_file
+
+            check_output_file(args.out, "-o")
             cfg.write(args.out)
             print(f"wrote {args.out}")
         else:
@@ -221,6 +231,12 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("sumo-bireach: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # the reader went away (`... | head`): say nothing more, and let Python's exit flush
+        # go to /dev/null instead of raising again
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -217,7 +217,16 @@ def read_buildings(path: Path) -> list[Polygon]:
         raise InputError(f"{path}: not a readable polygon file ({exc})") from None
     polys = []
     for el in root.iter("poly"):
-        pts = [tuple(map(float, p.split(",")[:2])) for p in el.get("shape", "").split()]
+        try:
+            pts = [(float(a), float(b)) for a, b, *_ in
+                   (p.split(",") for p in el.get("shape", "").split())]
+        except ValueError:
+            raise InputError(f"{path}: not a readable polygon file (poly "
+                             f"{el.get('id', '?')!r} has a shape that is not x,y numbers)"
+                             ) from None
+        if pts and not np.isfinite(np.array(pts)).all():
+            raise InputError(f"{path}: not a readable polygon file (poly "
+                             f"{el.get('id', '?')!r} has a non-finite coordinate)")
         if len(pts) >= 3:
             poly = Polygon(pts)
             if not poly.is_valid:

@@ -82,7 +82,8 @@ class Scenario:
                     "speed_mps": self.ego.speed_mps, "goal_front_s_m": self.ego.goal_front_s_m},
             "others": [{"id": o.vehicle_id, "movement": o.movement_id, "speed_mps": o.speed_mps,
                         "depart_s": o.depart_s, "depart_front_s_m": o.depart_front_s_m,
-                        "arrival_s": o.arrival_s} for o in self.others],
+                        **({"arrival_s": o.arrival_s} if math.isfinite(o.arrival_s) else {})}
+                       for o in self.others],
         }
         if self.config_overrides:
             d["config"] = self.config_overrides
@@ -157,8 +158,62 @@ def generate_scenario(rm: RoadMap, root_seed: int, index: int, config: Config) -
                     index=int(index), ego=ego, others=tuple(others))
 
 
+_TOP_KEYS = {"format", "network", "network_path", "root_seed", "index", "ego", "others", "config"}
+_EGO_KEYS = {"movement", "start_front_s_m", "speed_mps", "goal_front_s_m"}
+_OTHER_KEYS = {"id", "movement", "speed_mps", "depart_s", "depart_front_s_m", "arrival_s"}
+
+
+class _Fields:
+    """Strict reading of one table of a scenario file: every field named in its error."""
+
+    def __init__(self, path: Path, table: Any, where: str, known: set[str],
+                 required: set[str]) -> None:
+        self.path, self.where = path, where
+        if not isinstance(table, dict):
+            raise self.error("", "must be a table")
+        unknown = sorted(set(table) - known)
+        if unknown:
+            raise self.error(unknown[0], f"unknown key (known: {', '.join(sorted(known))})")
+        missing = sorted(required - set(table))
+        if missing:
+            raise self.error(missing[0], "missing")
+        self.table = table
+
+    def error(self, key: str, msg: str) -> InputError:
+        name = f"{self.where}.{key}" if self.where and key else (key or self.where)
+        return InputError(f"scenario file {self.path}: {name}: {msg}")
+
+    def text(self, key: str) -> str:
+        v = self.table[key]
+        if not isinstance(v, str) or not v:
+            raise self.error(key, f"must be a non-empty string, got {v!r}")
+        return v
+
+    def integer(self, key: str, default: int | None = None) -> int:
+        v = self.table.get(key, default)
+        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+            raise self.error(key, f"must be a non-negative integer, got {v!r}")
+        return v
+
+    def number(self, key: str, lo: float = 0.0, positive: bool = False,
+               default: float | None = None) -> float:
+        v = self.table.get(key, default)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise self.error(key, f"must be a finite number, got {v!r}")
+        if v < lo or (positive and v <= 0):
+            raise self.error(key, f"must be {'positive' if positive else f'at least {lo:g}'}, "
+                                  f"got {v!r}")
+        return float(v)
+
+
 def read_scenario(path: str | Path) -> Scenario:
-    """A scenario from its TOML file; ``network_path`` is relative to the file's folder."""
+    """A scenario from its TOML file; ``network_path`` is relative to the file's folder.
+
+    Read strictly, like the config: unknown keys and tables are refused, numbers must be numbers
+    (not booleans), integers integers, speeds positive, times and positions non-negative and
+    finite, vehicle ids unique; the error names the field. Whether the movements exist and the
+    positions lie on them is checked against the network (:func:`validate_scenario`).
+    """
     p = Path(path)
     if not p.is_file():
         raise InputError(f"scenario file not found: {p}")
@@ -166,25 +221,59 @@ def read_scenario(path: str | Path) -> Scenario:
         d = tomllib.loads(p.read_text())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise InputError(f"scenario file {p} is not valid TOML: {exc}") from None
+    top = _Fields(p, d, "", _TOP_KEYS, {"network", "network_path", "ego"})
+    fmt = d.get("format", SCENARIO_FORMAT)
+    if fmt != SCENARIO_FORMAT or isinstance(fmt, bool):
+        raise top.error("format", f"must be {SCENARIO_FORMAT}, got {fmt!r}")
+    net_path = Path(top.text("network_path"))
+    if not net_path.is_absolute():
+        net_path = (p.parent / net_path).resolve()
+    e = _Fields(p, d["ego"], "ego", _EGO_KEYS, _EGO_KEYS)
+    ego = EgoSpec(e.text("movement"), e.number("start_front_s_m"), e.number("speed_mps"),
+                  e.number("goal_front_s_m"))
+    if ego.goal_front_s_m <= ego.start_front_s_m:
+        raise e.error("goal_front_s_m", "must lie beyond start_front_s_m")
+    raw_others = d.get("others", [])
+    if not isinstance(raw_others, list):
+        raise top.error("others", "must be an array of tables ([[others]])")
+    others = []
+    for k, o in enumerate(raw_others):
+        f = _Fields(p, o, f"others[{k}]", _OTHER_KEYS, _OTHER_KEYS - {"arrival_s"})
+        others.append(OtherSpec(f.text("id"), f.text("movement"),
+                                f.number("speed_mps", positive=True), f.number("depart_s"),
+                                f.number("depart_front_s_m"),
+                                f.number("arrival_s", default=0.0) if "arrival_s" in o
+                                else math.nan))
+    ids = [o.vehicle_id for o in others]
+    dup = next((i for i in ids if ids.count(i) > 1 or i == "ego"), None)
+    if dup is not None:
+        raise top.error("others", f"vehicle id {dup!r} is not unique (or is the ego's)")
+    overrides = d.get("config", {})
+    if not isinstance(overrides, dict):
+        raise top.error("config", "must be a table of config sections")
     try:
-        net_path = Path(d["network_path"])
-        if not net_path.is_absolute():
-            net_path = (p.parent / net_path).resolve()
-        e = d["ego"]
-        ego = EgoSpec(str(e["movement"]), float(e["start_front_s_m"]), float(e["speed_mps"]),
-                      float(e["goal_front_s_m"]))
-        others = tuple(OtherSpec(str(o["id"]), str(o["movement"]), float(o["speed_mps"]),
-                                 float(o["depart_s"]), float(o["depart_front_s_m"]),
-                                 float(o.get("arrival_s", math.nan))) for o in d.get("others", []))
-        return Scenario(network=str(d["network"]), network_path=str(net_path),
-                        root_seed=int(d.get("root_seed", 0)), index=int(d.get("index", 0)),
-                        ego=ego, others=others, config_overrides=dict(d.get("config", {})))
-    except (KeyError, TypeError, ValueError) as exc:
-        raise InputError(f"scenario file {p}: missing or bad field {exc}") from None
+        Config().merged(overrides)
+    except InputError as exc:
+        raise InputError(f"scenario file {p}: [config] {exc}") from None
+    return Scenario(network=top.text("network"), network_path=str(net_path),
+                    root_seed=top.integer("root_seed", 0), index=top.integer("index", 0),
+                    ego=ego, others=tuple(others), config_overrides=dict(overrides))
 
 
 def validate_scenario(sc: Scenario, rm: RoadMap) -> None:
-    """Every movement must exist on the network; raise a one-line InputError otherwise."""
+    """Every movement must exist on the network and every position lie on its movement (a
+    departure on a normal lane, not past the route's end); a one-line InputError otherwise."""
     for mid in [sc.ego.movement_id] + [o.movement_id for o in sc.others]:
         if mid not in rm.movements:
             raise InputError(f"scenario: movement {mid!r} is not in network {rm.name}")
+    route = rm.movements[sc.ego.movement_id]
+    for what, s in (("ego.start_front_s_m", sc.ego.start_front_s_m),
+                    ("ego.goal_front_s_m", sc.ego.goal_front_s_m)):
+        if not 0.0 <= s <= route.length + 1e-6:
+            raise InputError(f"scenario: {what} = {s:g} is not on the ego's movement "
+                             f"(0 to {route.length:.2f} m)")
+    for k, o in enumerate(sc.others):
+        mv = rm.movements[o.movement_id]
+        if not 0.0 <= o.depart_front_s_m <= mv.length + 1e-6:
+            raise InputError(f"scenario: others[{k}].depart_front_s_m = {o.depart_front_s_m:g} "
+                             f"is not on movement {o.movement_id} (0 to {mv.length:.2f} m)")

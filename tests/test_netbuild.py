@@ -42,9 +42,12 @@ def lonlat(x_m: float, y_m: float) -> tuple[float, float]:
 class Osm:
     """A tiny OSM file written by hand: nodes in metres around (LON0, LAT0)."""
 
-    def __init__(self) -> None:
+    def __init__(self, bounds_m: tuple[float, float, float, float] | None = (-500, -500, 500,
+                                                                            500)) -> None:
         self.nodes: dict[int, tuple[float, float]] = {}
         self.ways: list[tuple[int, list[int], dict[str, str]]] = []
+        # the <bounds> an OSM export carries (metres around the origin); None: no <bounds>
+        self.bounds_m = bounds_m
 
     def node(self, nid: int, x: float, y: float) -> int:
         self.nodes[nid] = (x, y)
@@ -60,6 +63,10 @@ class Osm:
 
     def xml(self) -> str:
         out = ['<?xml version="1.0" encoding="UTF-8"?>', '<osm version="0.6">']
+        if self.bounds_m is not None:
+            lo, hi = lonlat(*self.bounds_m[:2]), lonlat(*self.bounds_m[2:])
+            out.append(f'<bounds minlat="{lo[1]:.8f}" minlon="{lo[0]:.8f}" '
+                       f'maxlat="{hi[1]:.8f}" maxlon="{hi[0]:.8f}"/>')
         for nid, (x, y) in sorted(self.nodes.items()):
             lon, lat = lonlat(x, y)
             out.append(f'<node id="{nid}" version="1" lat="{lat:.8f}" lon="{lon:.8f}"/>')
@@ -81,7 +88,12 @@ class Osm:
 
             xml = path.with_name(path.name + ".tmp.osm")
             xml.write_bytes(data)
-            with osmium.SimpleWriter(str(path)) as writer:
+            header = osmium.io.Header()
+            if self.bounds_m is not None:  # the pbf header's box is its <bounds>
+                (lon0, lat0), (lon1, lat1) = lonlat(*self.bounds_m[:2]), lonlat(*self.bounds_m[2:])
+                header.add_box(osmium.osm.Box(osmium.osm.Location(lon0, lat0),
+                                              osmium.osm.Location(lon1, lat1)))
+            with osmium.SimpleWriter(str(path), header=header) as writer:
                 for obj in osmium.FileProcessor(str(xml)):
                     writer.add(obj)
             xml.unlink()
@@ -451,7 +463,7 @@ def test_arm_ends_at_nearer_junction(tmp_path):
 
 @pytest.mark.sumo
 def test_overlapping_extracts_built_once(tmp_path):
-    a, b = Osm(), Osm()
+    a, b = Osm(), Osm(bounds_m=(-500, -500, 1500, 500))
     plus_crossing(a)
     plus_crossing(b)
     plus_crossing(b, base=2000, x0=1000)
@@ -564,7 +576,8 @@ def test_output_folder_rules(tmp_path):
 
 @pytest.mark.sumo
 def test_committed_network_rebuilds_exactly(tmp_path):
-    """The first committed Austin network comes out of the build byte for byte."""
+    """The first committed Austin network comes out of the build byte for byte (with
+    --keep-edge, as tools/build_networks.py builds the committed set)."""
     import sys
 
     sys.path.insert(0, str(REPO_ROOT / "tools"))
@@ -579,8 +592,50 @@ def test_committed_network_rebuilds_exactly(tmp_path):
     )
     if not extracts or not committed:
         pytest.skip("Austin extracts (../shared/osm) or committed networks not available")
-    summary = build(extracts, tmp_path / "out", city="austin", limit=1)
+    summary = build(extracts, tmp_path / "out", city="austin", limit=1, keep_edge=True)
     assert summary.built == [committed[0].name]
     for name in ("net.net.xml.gz", "buildings.poly.xml.gz", "meta.json"):
         rebuilt = (tmp_path / "out" / committed[0].name / name).read_bytes()
         assert rebuilt == (committed[0] / name).read_bytes(), name
+
+
+@pytest.mark.sumo
+def test_junctions_reaching_beyond_the_extracts_bounds_are_skipped(tmp_path):
+    """An extract keeps only the ways that cross its border: a junction whose arms (or the
+    surroundings whose buildings are read) reach beyond <bounds> is skipped with its reason;
+    --keep-edge builds it and says so in meta.json. Without <bounds> the data's extent counts."""
+    cut = Osm(bounds_m=(-500, -500, 60, 500))  # the border 60 m east of the junction
+    plus_crossing(cut)
+    src = cut.write(tmp_path / "cut.osm")
+    with pytest.raises(InputError, match="arms and buildings reach outside the extract's bounds"):
+        build([src], tmp_path / "out")
+    assert not (tmp_path / "out").exists()  # nothing half-built
+    kept = build([src], tmp_path / "kept", keep_edge=True)
+    meta = json.loads((tmp_path / "kept" / kept.built[0] / "meta.json").read_text())
+    assert meta["beyond_extract_bounds"] == ["arms", "buildings"]
+    assert meta["built_with"].endswith("--keep-edge")
+    # only the buildings' surroundings beyond (the crop's arms are 100 m, buildings read 40 m
+    # farther): skipped for that reason alone
+    near = Osm(bounds_m=(-500, -500, 120, 500))
+    plus_crossing(near)
+    with pytest.raises(InputError, match="1 x buildings reach outside"):
+        build([near.write(tmp_path / "near.osm")], tmp_path / "out2")
+    # no <bounds>: the extent of the data counts (the roads end 150 m out, where buildings are
+    # read up to 190 m); with longer roads the same junction is inside it
+    bare = Osm(bounds_m=None)
+    plus_crossing(bare)
+    with pytest.raises(InputError, match="buildings reach outside"):
+        build([bare.write(tmp_path / "bare.osm")], tmp_path / "bare")
+    long_ = Osm(bounds_m=None)
+    plus_crossing(long_, arm=300.0)
+    summary = build([long_.write(tmp_path / "long.osm")], tmp_path / "long")
+    meta = json.loads((tmp_path / "long" / summary.built[0] / "meta.json").read_text())
+    assert "beyond_extract_bounds" not in meta
+
+
+def test_arm_length_too_short_for_a_vehicle_is_refused(tmp_path):
+    osm = Osm()
+    plus_crossing(osm)
+    with pytest.raises(InputError, match="--arm-length must be at least 20 m"):
+        build([osm.write(tmp_path / "p.osm")], tmp_path / "out", arm_length_m=5.0)
+    assert not (tmp_path / "out").exists()

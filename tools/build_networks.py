@@ -74,6 +74,15 @@ source extracts with their SHA-256, SUMO and package versions, attribution).
   of one physical intersection (divided roads), `--no-turnarounds`, right-hand traffic, fixed
   `--seed`, original OSM ids kept (`--output.original-names`). No `--geometry.remove`: shapes and
   junction positions stay where OSM has them.
+- Junctions near an extract's border: an extract holds only the ways that cross its border, so
+  `networks build` skips a junction whose cropped arms, or the surroundings whose buildings it
+  reads, reach beyond the extract's bounds (the file's `<bounds>`, or the extent of its data).
+  The committed set is built with `--keep-edge` to keep the 73 real junctions of the paper's
+  scale from two small extracts; the junctions it keeps that way say so in `meta.json`
+  (`beyond_extract_bounds`: `arms` and/or `buildings`). Their arms are whole ways (OSM keeps a
+  way that crosses the border with all its nodes) and the default buffer occluders come from
+  the road geometry, so the default results do not depend on what lies beyond; with
+  `occluders = "osm"` their buildings beyond the border are missing.
 - Which junctions: exactly four arms (a two-way road is one arm with an incoming and an outgoing
   edge, a one-way road one arm with one of them, the two carriageways of a joined divided road
   one arm), every arm at least 20 m long, and at least one pair of movements from different
@@ -207,7 +216,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         for city, files in (("austin", austin), ("helsinki", [helsinki])):
             summary = build_networks(
-                files, args.out, city=city, arm_length_m=args.arm_length, force=True
+                files, args.out, city=city, arm_length_m=args.arm_length, force=True,
+                keep_edge=True,
             )
             print(summary.format())
             built += summary.built

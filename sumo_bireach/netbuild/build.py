@@ -249,6 +249,7 @@ class _CityContext:
     arm_length_m: float
     buildings: dict
     sha256: dict[str, str]
+    keep_edge: bool = False
 
 
 def _lonlat_of(data: OsmData, ids: list[int]) -> tuple[float, float] | None:
@@ -312,7 +313,14 @@ def _build_one(
     lonlat = _lonlat_of(ctx.data, ids)
     if lonlat is None:
         raise _Skip("junction has no OSM node position")
-    n_buildings = _buildings(ctx, net, junction, arms, lonlat, jdir, net_xml)
+    arms_box, buildings_box = _surroundings(ctx, net, junction, arms, lonlat)
+    # an extract keeps only the ways that cross its border: beyond it, roads and buildings
+    # are incomplete
+    beyond = [what for what, box in (("arms", arms_box), ("buildings", buildings_box))
+              if not ctx.data.covers(box)]
+    if beyond and not ctx.keep_edge:
+        raise _Skip(f"{' and '.join(beyond)} reach outside the extract's bounds")
+    n_buildings = _buildings(ctx, buildings_box, jdir, net_xml)
 
     out = stage / name
     out.mkdir()
@@ -337,6 +345,7 @@ def _build_one(
         "arms": [_arm_meta(info, a) for a in crop_arms],
         "buildings": n_buildings,
         "occluders": "buffer",
+        **({"beyond_extract_bounds": beyond} if beyond else {}),
         "sumo_version": _sumo_version(),
         "package_version": __version__,
         "built_with": ctx.built_with,
@@ -370,7 +379,9 @@ def _check_crop(info: NetInfo, arms: list[CropArm]) -> None:
         raise _Skip("cropped network has no internal lanes")
 
 
-def _buildings(ctx, net, junction, arms, lonlat, jdir: Path, net_xml: Path) -> int:
+def _surroundings(ctx, net, junction, arms, lonlat) -> tuple[tuple[float, ...], ...]:
+    """Lon/lat boxes around the junction: one that holds its arms as cropped, and the wider one
+    whose buildings are read."""
     cx, cy = net.node_xy(junction)
     reach = max(
         math.hypot(x - cx, y - cy)
@@ -378,14 +389,20 @@ def _buildings(ctx, net, junction, arms, lonlat, jdir: Path, net_xml: Path) -> i
         for line in (arm.polyline_in, arm.polyline_out)
         for x, y in line
     )
-    reach = min(reach, ctx.arm_length_m + 50.0) + 2 * BUILDING_MARGIN_M
     lon, lat = lonlat
-    dlat = math.degrees(reach / EARTH_RADIUS_M)
-    dlon = dlat / max(math.cos(math.radians(lat)), 1e-6)
+
+    def box(r: float) -> tuple[float, float, float, float]:
+        dlat = math.degrees(r / EARTH_RADIUS_M)
+        dlon = dlat / max(math.cos(math.radians(lat)), 1e-6)
+        return (lon - dlon, lat - dlat, lon + dlon, lat + dlat)
+
+    return (box(min(reach, ctx.arm_length_m)),
+            box(min(reach, ctx.arm_length_m + 50.0) + 2 * BUILDING_MARGIN_M))
+
+
+def _buildings(ctx, box, jdir: Path, net_xml: Path) -> int:
     osm = jdir / "buildings.osm"
-    write_buildings_osm(
-        ctx.data, ctx.buildings, (lon - dlon, lat - dlat, lon + dlon, lat + dlat), osm
-    )
+    write_buildings_osm(ctx.data, ctx.buildings, box, osm)
     (jdir / "buildings.typ.xml").write_text(BUILDING_TYPEMAP, encoding="utf-8")
     margin = f"{BUILDING_MARGIN_M:g}"
     run_tool(
@@ -418,6 +435,7 @@ def _build_city(
     stage: Path,
     log: Callable[[str], None],
     jobs: int,
+    keep_edge: bool = False,
 ) -> list[ExtractSummary]:
     log(f"{city}: reading {', '.join(p.name for p in files)}")
     data = read_extracts(files)
@@ -440,6 +458,7 @@ def _build_city(
             city,
             "--arm-length",
             f"{arm_length_m:g}",
+            *(["--keep-edge"] if keep_edge else []),
         ]
     )
     ctx = _CityContext(
@@ -450,6 +469,7 @@ def _build_city(
         arm_length_m,
         data.building_ways(),
         {p.name: file_sha256(p) for p in files},
+        keep_edge,
     )
     summaries = [ExtractSummary(p.name, city) for p in files]
 
@@ -540,6 +560,7 @@ def build_networks(
     force: bool = False,
     log: Callable[[str], None] = print,
     jobs: int | None = None,
+    keep_edge: bool = False,
 ) -> BuildSummary:
     """Build one network folder per qualifying four-arm junction of the given OSM extracts.
 
@@ -556,6 +577,9 @@ def build_networks(
         log: progress sink (one line per call).
         jobs: junctions processed at once (threads driving netconvert/polyconvert); default:
             the number of CPUs. The result does not depend on it.
+        keep_edge: also build junctions whose arms or building surroundings reach beyond the
+            extracts' bounds (recorded in meta.json as ``beyond_extract_bounds``); by default
+            they are skipped, since an extract holds only the ways that cross its border.
 
     Raises:
         InputError: missing or unreadable extract, no qualifying junction, or an output folder
@@ -565,6 +589,9 @@ def build_networks(
         raise InputError("no OSM extract given")
     if not (arm_length_m > 0 and math.isfinite(arm_length_m)):
         raise InputError(f"--arm-length must be a positive number of metres, got {arm_length_m}")
+    if arm_length_m < MIN_ARM_LENGTH_M:
+        raise InputError(f"--arm-length must be at least {MIN_ARM_LENGTH_M:g} m (every arm must "
+                         f"hold a vehicle before the junction), got {arm_length_m:g}")
     if limit is not None and limit < 1:
         raise InputError(f"--limit must be at least 1, got {limit}")
     jobs = max(1, jobs or os.cpu_count() or 1)
@@ -582,7 +609,8 @@ def build_networks(
                 work = Path(tmp) / city_name
                 work.mkdir()
                 summary.extracts += _build_city(
-                    city_name, files, arm_length_m, limit, work, stage / "nets", log, jobs
+                    city_name, files, arm_length_m, limit, work, stage / "nets", log, jobs,
+                    keep_edge
                 )
         names = summary.built
         clashes = [n for n in names if (out_dir / n).exists()]

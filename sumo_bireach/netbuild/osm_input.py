@@ -43,6 +43,17 @@ class OsmData:
         default_factory=dict
     )
     node_source: dict[int, int] = field(default_factory=dict)
+    # per extract: (min lon, min lat, max lon, max lat) from its <bounds> / header box, or the
+    # extent of its nodes where it has none
+    bounds: list[tuple[float, float, float, float]] = field(default_factory=list)
+
+    def covers(self, box: tuple[float, float, float, float]) -> bool:
+        """Whether the lon/lat box lies within the union of the extracts' bounds."""
+        from shapely.geometry import box as shp_box
+        from shapely.ops import unary_union
+
+        area = unary_union([shp_box(*b) for b in self.bounds])
+        return bool(area.buffer(1e-9).contains(shp_box(*box)))
 
     def road_ways(self) -> dict[int, tuple[tuple[int, ...], dict[str, str]]]:
         """Ways tagged highway=* (netconvert's type map decides which of them are car roads)."""
@@ -159,10 +170,28 @@ def read_extracts(paths: list[str | Path]) -> OsmData:
             raise InputError(f"{path.name}: not a readable OSM file ({msg})") from None
         if count == 0:
             raise InputError(f"{path.name}: contains no OSM data")
+        data.bounds.append(_bounds(path, data, index))
     if not data.road_ways():
         names = ", ".join(p.name for p in files)
         raise InputError(f"{names}: no roads (no highway=* ways) in the extract")
     return data
+
+
+def _bounds(path: Path, data: OsmData, index: int) -> tuple[float, float, float, float]:
+    """An extract's bounds: its header box (<bounds> of .osm, the header of .pbf), else the
+    extent of the nodes it holds."""
+    import osmium
+
+    reader = osmium.io.Reader(str(path), osmium.osm.osm_entity_bits.NOTHING)
+    try:
+        box = reader.header().box()
+    finally:
+        reader.close()
+    if box.valid():
+        return (box.bottom_left.lon, box.bottom_left.lat, box.top_right.lon, box.top_right.lat)
+    pts = [ll for nid, ll in data.nodes.items() if data.node_source.get(nid) == index]
+    lons, lats = [p[0] for p in pts], [p[1] for p in pts]
+    return (min(lons), min(lats), max(lons), max(lats))
 
 
 def _tags_xml(tags: dict[str, str]) -> str:

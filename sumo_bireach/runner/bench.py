@@ -156,6 +156,8 @@ def time_planner(name: str, cfg: Config, case: BenchCase, calls: int) -> dict[st
 def run_bench(cfg: Config, planners: list[str] | None, particles: list[int], calls: int,
               root: Path | None = None) -> list[dict]:
     """One record per (planner, particles, case); see the module docstring."""
+    if planners is not None and not planners:
+        raise BireachError("--planners: no planner given (a comma-separated list of names)")
     names = planners or [p for p in available() if not planner_class(p).uses_oracle]
     for p in names:
         planner_class(p)  # unknown names fail before any simulation

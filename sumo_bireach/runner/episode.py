@@ -175,15 +175,16 @@ def error_row(scenario: Scenario, planner: str, rm: RoadMap, config: Config,
 def run_episode(rm: RoadMap, scenario: Scenario, planner_name: str, config: Config,
                 record: bool = False,
                 planner_factory: Callable[..., Any] | None = None,
-                feasible: str = "") -> EpisodeResult:
+                feasible: str = "", sumo_extra_args: tuple[str, ...] = ()) -> EpisodeResult:
     """Simulate one scenario with one planner. Never raises for a failing run: the row says
     ``error`` and keeps the message (the traceback's last line). ``feasible`` is the scenario's
-    verdict (see :mod:`~sumo_bireach.runner.feasibility`), copied into the row."""
+    verdict (see :mod:`~sumo_bireach.runner.feasibility`), copied into the row;
+    ``sumo_extra_args`` go to SUMO's command line (e.g. an FCD output for an export)."""
     wall0 = time.perf_counter()
     try:
         validate_scenario(scenario, rm)
         cls = planner_factory or planner_class(planner_name)
-        result = _run(rm, scenario, planner_name, cls, config, record, wall0)
+        result = _run(rm, scenario, planner_name, cls, config, record, wall0, sumo_extra_args)
     except Exception as exc:  # one failing run must never kill a sweep
         msg = str(exc) if isinstance(exc, BireachError) else \
             f"{type(exc).__name__}: {exc} [{traceback.extract_tb(exc.__traceback__)[-1].name}]"
@@ -196,7 +197,8 @@ def run_episode(rm: RoadMap, scenario: Scenario, planner_name: str, config: Conf
     return result
 
 
-def _run(rm, scenario, planner_name, cls, config: Config, record, wall0) -> EpisodeResult:
+def _run(rm, scenario, planner_name, cls, config: Config, record, wall0,
+         sumo_extra_args: tuple[str, ...] = ()) -> EpisodeResult:
     route = rm.movements[scenario.ego.movement_id]
     others_mv = {o.vehicle_id: rm.movements[o.movement_id] for o in scenario.others}
     planner = cls(config, rm, route, scenario.component_rng(0))
@@ -210,7 +212,7 @@ def _run(rm, scenario, planner_name, cls, config: Config, record, wall0) -> Epis
     outcome, t_goal, coll_other, coll_t = "timeout", None, "", None
     prev_speed = None
     t = 0.0
-    with SumoSession(scenario, rm, config) as sess:
+    with SumoSession(scenario, rm, config, sumo_extra_args) as sess:
         snap = sess.step()
         while snap.ego is None:  # the ego departs at t = 0 of the scenario
             snap = sess.step()

@@ -4,15 +4,20 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 import sys
+import tempfile
 from pathlib import Path
 
 from ..config import Config, load_config
 from ..errors import InputError
 from ..network import load_roadmap
+from ..outputs import check_output_dir, check_output_file
 from ..planners.registry import planner_class
 from ..scenario import Scenario, generate_scenario, read_scenario, validate_scenario
+from ..sim.export import FCD_FILE, export_sumo, fcd_args
 from .episode import TRACE_COLUMNS, EpisodeResult, run_episode
+from .explain import write_explain
 
 
 def resolve_target(target: str | Path, seed: int, index: int, config: Config,
@@ -39,14 +44,19 @@ def resolve_target(target: str | Path, seed: int, index: int, config: Config,
 
 
 def write_trace(result: EpisodeResult, path: Path) -> None:
+    """The per-step trace as CSV, written whole or not at all."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".part")
-    with open(tmp, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=TRACE_COLUMNS, lineterminator="\n")
-        w.writeheader()
-        for row in result.trace_rows():
-            w.writerow({k: (f"{v:.6f}" if isinstance(v, float) else v) for k, v in row.items()})
-    tmp.replace(path)
+    tmp = path.with_name(f".{path.name}.part")
+    try:
+        with open(tmp, "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=TRACE_COLUMNS, lineterminator="\n")
+            w.writeheader()
+            for row in result.trace_rows():
+                w.writerow({k: (f"{v:.6f}" if isinstance(v, float) else v)
+                            for k, v in row.items()})
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def format_row(row: dict) -> str:
@@ -54,16 +64,21 @@ def format_row(row: dict) -> str:
     return "\n".join(f"{k:<{width}}  {v}" for k, v in row.items() if v != "")
 
 
+def check_outputs(args) -> None:
+    """Every output path of ``run``, checked before anything runs."""
+    check_output_file(args.trace, "--trace")
+    check_output_dir(args.plot, "--plot")
+    check_output_dir(args.export_sumo, "--export-sumo")
+    check_output_file(args.save_scenario, "--save-scenario")
+    if getattr(args, "explain", None) is not None:
+        check_output_file(args.explain, "--explain")
+
+
 def run_command(args, config: Config) -> int:
     planner_class(args.planner)  # an unknown planner fails before SUMO starts
+    check_outputs(args)
     sc, rm, config = resolve_target(args.target, args.seed, args.index, config, args)
-    if args.save_scenario:
-        sc.write(args.save_scenario)
-    if args.export_sumo:
-        from ..sim.export import export_sumo
-
-        export_sumo(sc, rm, config, args.export_sumo)
-    record = bool(args.trace or args.plot)
+    record = bool(args.trace or args.plot or getattr(args, "explain", None))
     from .feasibility import feasible_text, scenario_plan
 
     try:
@@ -71,18 +86,29 @@ def run_command(args, config: Config) -> int:
     except Exception as exc:  # noqa: BLE001 - the run itself reports what is wrong
         plan = None
         print(f"sumo-bireach: warning: feasibility search failed: {exc}", file=sys.stderr)
-    result = run_episode(rm, sc, args.planner, config, record=record,
-                         feasible=feasible_text(plan))
-    row = result.row
-    if args.json:
-        print(json.dumps(row, sort_keys=False))
-    else:
-        print(format_row(row))
-    if row["outcome"] == "error":
-        print(f"sumo-bireach: error: the run failed: {row['error']}", file=sys.stderr)
-        return 1
+    with tempfile.TemporaryDirectory(prefix="sumo-bireach-export-") as tmp:
+        extra = fcd_args(Path(tmp) / FCD_FILE) if args.export_sumo else ()
+        result = run_episode(rm, sc, args.planner, config, record=record,
+                             feasible=feasible_text(plan), sumo_extra_args=extra)
+        row = result.row
+        if args.json:
+            print(json.dumps(row, sort_keys=False))
+        else:
+            print(format_row(row))
+        if row["outcome"] == "error":
+            print(f"sumo-bireach: error: the run failed: {row['error']}", file=sys.stderr)
+            return 1
+        if args.export_sumo:
+            out = Path(args.export_sumo)
+            out.mkdir(parents=True, exist_ok=True)
+            shutil.move(str(Path(tmp) / FCD_FILE), out / FCD_FILE)
+            export_sumo(sc, rm, config, out, float(row["sim_time_s"]))
+    if args.save_scenario:
+        sc.write(args.save_scenario)
     if args.trace:
         write_trace(result, args.trace)
+    if getattr(args, "explain", None):
+        write_explain(result, args.explain)
     if args.plot:
         from ..viz.frames import plot_run
 

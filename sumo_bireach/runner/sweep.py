@@ -136,6 +136,8 @@ def check_planners(names: Sequence[str] | None) -> list[str]:
     A ``module:Class`` entry names a planner class outside the registry (tests, experiments); its
     module must be importable in the worker processes too (e.g. via PYTHONPATH).
     """
+    if names is not None and not list(names):
+        raise InputError("--planners: no planner given (a comma-separated list of names)")
     planners = list(dict.fromkeys(names)) if names else default_planners()
     if not planners:
         raise InputError("no planner to run")
@@ -265,6 +267,9 @@ def run_sweep(networks: Sequence[NetworkRef], planners: Sequence[str], scenarios
         raise InputError("no networks to sweep")
     planners = check_planners(planners)
     out = Path(out)
+    from ..outputs import check_output_dir
+
+    check_output_dir(out, "--out")
     lock = lock_results(out)
     try:
         return _sweep(networks, planners, scenarios, root_seed, out, config, executor,
@@ -379,7 +384,7 @@ def sweep_command(args, cfg: Config) -> int:
                     executor_kind=args.executor, jobs=jobs, ray_address=args.ray_address,
                     force=args.force, progress=not args.no_progress,
                     task_timeout_s=args.task_timeout or None)
-    where = (f"{jobs} jobs, local" if args.executor == "local"
+    where = (f"{jobs} job{'s' if jobs != 1 else ''}, local" if args.executor == "local"
              else f"ray{' at ' + args.ray_address if args.ray_address else ''}")
     print(format_result(res, where))
     return 0

@@ -21,6 +21,7 @@ from ..scenario import Scenario
 from ..sumo_tools import tool_path
 
 EGO_ID = "ego"
+SPEED_FACTOR = 100.0
 
 
 @dataclass(frozen=True)
@@ -51,12 +52,15 @@ def routes_xml(scenario: Scenario, rm: RoadMap, config: Config) -> str:
     """The SUMO routes file for a scenario: one vType per role, one route per vehicle."""
     ego, tr = config.ego, config.traffic
     lines = ['<?xml version="1.0" encoding="UTF-8"?>', "<routes>"]
-    # speedFactor lets constant speeds above an OSM speed limit stand; speed mode 0 then keeps them
+    # The speedFactor lets constant speeds above a lane's limit stand at departure (SUMO refuses
+    # a departSpeed beyond limit x speedFactor; a living street is 2.78 m/s); speed mode 0 then
+    # keeps every speed exactly, whatever the limits.
     for vt, length, width in (("ego_type", ego.length_m, ego.width_m),
                               ("other_type", tr.length_m, tr.width_m)):
         lines.append(f'  <vType id="{vt}" length="{length:.3f}" width="{width:.3f}" minGap="0" '
-                     'accel="20" decel="20" emergencyDecel="50" sigma="0" speedFactor="4" '
-                     'speedDev="0" maxSpeed="60" vClass="passenger"/>')
+                     'accel="20" decel="20" emergencyDecel="50" sigma="0" '
+                     f'speedFactor="{SPEED_FACTOR:g}" speedDev="0" maxSpeed="60" '
+                     'vClass="passenger"/>')
     entries = [(EGO_ID, "ego_type", scenario.ego.movement_id, 0.0, scenario.ego.start_front_s_m,
                 scenario.ego.speed_mps)]
     entries += [(o.vehicle_id, "other_type", o.movement_id, o.depart_s, o.depart_front_s_m,
@@ -92,8 +96,10 @@ class SumoSession:
 
     _active = False  # libsumo holds one simulation per process
 
-    def __init__(self, scenario: Scenario, rm: RoadMap, config: Config) -> None:
+    def __init__(self, scenario: Scenario, rm: RoadMap, config: Config,
+                 extra_args: tuple[str, ...] = ()) -> None:
         self.scenario, self.rm, self.config = scenario, rm, config
+        self.extra_args = tuple(extra_args)
         self._speeds = {o.vehicle_id: o.speed_mps for o in scenario.others}
         self._tmp: str | None = None
         self._started = False
@@ -117,7 +123,7 @@ class SumoSession:
         routes = Path(self._tmp) / "routes.rou.xml"
         routes.write_text(routes_xml(self.scenario, self.rm, self.config))
         args = sumo_args(self.rm.folder / "net.net.xml.gz", routes, self.config,
-                         self.scenario.sumo_seed)
+                         self.scenario.sumo_seed) + list(self.extra_args)
         try:
             libsumo.start(args)
         except Exception as exc:
