@@ -33,9 +33,11 @@ class Occluders(str, enum.Enum):
 
 class TrafficModel(str, enum.Enum):
     """How the other vehicles drive: exactly their constant sampled speeds, interacting with
-    nothing (the paper's setting, SPEC §3)."""
+    nothing (the paper's setting, SPEC §3); or SUMO's own driver model (Krauss car-following
+    and the junction right-of-way netconvert set), with the sampled speed as desired speed."""
 
     CONSTANT = "constant"
+    SUMO = "sumo"
 
 
 class Risk(str, enum.Enum):

@@ -109,3 +109,35 @@ def test_the_run_ends_at_the_goal_when_nothing_is_in_the_way(rm, cfg):
     at_stop = min(res.steps, key=lambda r: abs(r.ego.front_s_m - 100.0))
     assert at_stop.ego.speed_mps == pytest.approx(3.0, abs=0.15)
     assert max(r.command.accel_mps2 for r in res.steps) <= 2.5 + 1e-9
+
+
+class _Halt(Planner):
+    """Rolls on at its speed until its front is 4 m into the junction, then stops there."""
+
+    name = "halt"
+
+    def _plan(self, obs):
+        return Command(0.0 if obs.ego.front_s_m < obs.route.stop_s + 4.0 else -6.0)
+
+
+@pytest.mark.sumo
+def test_reacting_traffic_brakes_for_the_ego_and_constant_traffic_does_not(rm, cfg):
+    """A car from the west at 10 m/s meets the ego, which stands in the crossing: under
+    traffic.model = "constant" it keeps 10 m/s into the ego; under "sumo" it brakes (SUMO's
+    car-following treats the ego as an obstacle in its path) and keeps its distance."""
+    from sumo_bireach.scenario import timed_other
+
+    other = timed_other(rm.movements["W2C_0>C2E_0"], "o0", 10.0, 6.0, 4.5, 0.1)
+    # the ego rolls in at 2 m/s and stops in the crossing lane, 4 m past the line, at about 4.6 s
+    route = rm.movements["S2C_0>C2N_0"]
+    sc = Scenario("synthetic", str(rm.folder), 0, 0,
+                  EgoSpec(route.movement_id, route.stop_s - 5.0, 2.0, route.exit_s + 30.0),
+                  (other,))
+    const = run_episode(rm, sc, "halt", cfg, record=True, planner_factory=_Halt)
+    assert const.row["outcome"] == "collision"
+    react = run_episode(rm, sc, "halt", cfg.merged({"traffic": {"model": "sumo"}}),
+                        record=True, planner_factory=_Halt)
+    assert react.row["outcome"] == "timeout" and react.row["traffic_model"] == "sumo"
+    speeds = [o.speed_mps for st in react.steps for o in st.snapshot.others]
+    assert min(speeds) < 0.5 and np.isclose(max(speeds), 10.0)  # it stopped for the ego
+    assert float(react.row["min_distance_m"]) > 0.5

@@ -315,7 +315,7 @@ def test_ray_executor_gives_the_local_rows(nets, reference, tmp_path):
         import ray
     except ImportError:  # not a skip: CI installs the extra, and this is the Ray path's test
         pytest.fail("Ray is not installed: pip install 'sumo-bireach[ray]'")
-    ray.init(num_cpus=2, include_dashboard=False, logging_level="warning")
+    ray.init(address="local", num_cpus=2, include_dashboard=False, logging_level="warning")
     try:
         assert ray.cluster_resources()["CPU"] == 2
         res = run_sweep(find_networks([nets]), PLANNERS, SCENARIOS, 0, tmp_path, Config(),
@@ -335,7 +335,7 @@ def test_ray_cancels_a_hung_run_and_goes_on(nets, reference, tmp_path, monkeypat
     # Ray's workers inherit the environment of ray.init: they import this module by name
     monkeypatch.setenv("PYTHONPATH", os.pathsep.join(
         [str(TESTS_DIR)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
-    ray.init(num_cpus=2, include_dashboard=False, logging_level="warning")
+    ray.init(address="local", num_cpus=2, include_dashboard=False, logging_level="warning")
     try:
         hang_p = f"{__name__}:HangOnOne"
         # the clock runs from submission, so it includes a fresh Ray worker's start (tens of
@@ -350,3 +350,98 @@ def test_ray_cancels_a_hung_run_and_goes_on(nets, reference, tmp_path, monkeypat
     assert (hung["network"], hung["scenario_index"]) == ("mini-b", "2")
     assert "Ray task was cancelled" in hung["error"]
     _assert_others_are_naive_runs(rows, reference)
+
+
+# --- a real Ray cluster: a head and a second node as separate processes ----------------------
+
+HEAD_IP, NODE_IP = "127.0.0.2", "127.0.0.3"  # loopback addresses: Ray maps 127.0.0.1 away
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind((HEAD_IP, 0))
+        return s.getsockname()[1]
+
+
+def _ray_node(args: list[str], log: Path) -> subprocess.Popen:
+    ray_cli = Path(sys.executable).with_name("ray")
+    env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0")
+    return subprocess.Popen([str(ray_cli), "start", "--block", "--num-cpus", "1", *args],
+                            env=env, stdout=log.open("w"), stderr=subprocess.STDOUT,
+                            start_new_session=True)
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    """Stop one `ray start --block` and everything it started (its own process group)."""
+    if proc.poll() is not None:
+        return
+    try:
+        os.killpg(proc.pid, signal.SIGTERM)
+        proc.wait(15)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(15)
+    except ProcessLookupError:
+        pass
+
+
+def _rows_written(path: Path) -> int:
+    return max(0, path.read_bytes().count(b"\n") - 1) if path.exists() else 0
+
+
+def test_a_real_ray_cluster_gives_the_local_rows_while_nodes_join_and_die(nets, reference,
+                                                                          tmp_path):
+    """`ray start --head` and `ray start --address` in their own processes; the sweep joins
+    with --ray-address. A second node joins after the sweep started and is killed in the
+    middle of it: every run is in runs.csv, as the local pool gave it, and no error row."""
+    import tempfile
+
+    port = _free_port()
+    ray_tmp = Path(tempfile.mkdtemp(prefix="rb-", dir="/tmp"))  # Unix sockets: short paths
+    head = _ray_node(["--head", "--node-ip-address", HEAD_IP, "--port", str(port),
+                      "--include-dashboard", "false", "--disable-usage-stats", "--temp-dir",
+                      str(ray_tmp)], tmp_path / "head.log")
+    node = None
+    sweep = None
+    try:
+        time.sleep(5)
+        out = tmp_path / "out"
+        cmd = [sys.executable, "-m", "sumo_bireach.cli", "sweep", str(nets), "--scenarios",
+               str(SCENARIOS), "--planners", ",".join(PLANNERS), "--executor", "ray",
+               "--ray-address", f"{HEAD_IP}:{port}", "--out", str(out), "--no-progress"]
+        sweep = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                 text=True)
+        deadline = time.monotonic() + 300
+        node = _ray_node(["--address", f"{HEAD_IP}:{port}", "--node-ip-address", NODE_IP],
+                         tmp_path / "node.log")  # joins once the sweep is under way
+        while ("Ray runtime started" not in (tmp_path / "node.log").read_text()
+               and time.monotonic() < deadline):
+            time.sleep(0.2)
+        joined_at = _rows_written(out / "runs.csv")
+        while (_rows_written(out / "runs.csv") < joined_at + 6 and sweep.poll() is None
+               and time.monotonic() < deadline):
+            time.sleep(0.1)
+        assert sweep.poll() is None, "the sweep ended before the second node could die"
+        os.killpg(node.pid, signal.SIGKILL)  # dies mid-sweep, with whatever it ran
+        node.wait(15)
+        stdout, stderr = sweep.communicate(timeout=600)
+        assert sweep.returncode == 0, stderr
+    finally:
+        if sweep is not None and sweep.poll() is None:
+            sweep.kill()
+        if node is not None:
+            _stop(node)
+        _stop(head)
+    node_log = (tmp_path / "node.log").read_text()
+    assert NODE_IP in node_log  # the second node did join
+    summary_line = next(ln for ln in stdout.splitlines() if ln.startswith("sweep: "))
+    assert "ray at" in summary_line and "errors" not in summary_line
+    assert strip_timing(_rows(out / "runs.csv")) == strip_timing(_rows(reference / "runs.csv"))
+    assert _without_timing_text(out / "runs.csv") == _without_timing_text(
+        reference / "runs.csv")
+    leftovers = subprocess.run(["pgrep", "-f", str(ray_tmp)], capture_output=True,
+                               text=True).stdout.split()
+    assert not leftovers  # only what this test started, and all of it stopped
+    shutil.rmtree(ray_tmp, ignore_errors=True)

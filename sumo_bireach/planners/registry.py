@@ -1,8 +1,14 @@
-"""Planner names -> classes, imported lazily so a missing optional planner never breaks the rest."""
+"""Planner names -> classes, imported lazily so a missing optional planner never breaks the rest.
+
+Three kinds of names: the built-in planners (:data:`KNOWN`); planners that installed packages
+register under the entry-point group ``sumo_bireach.planners`` (``name = "module:Class"``); and
+``package.module:Class`` for any importable class (a planner of one's own, not installed).
+"""
 
 from __future__ import annotations
 
 import importlib
+import importlib.util
 
 from ..errors import InputError
 from .base import Planner
@@ -18,13 +24,44 @@ KNOWN = {
 }
 
 
+ENTRY_POINT_GROUP = "sumo_bireach.planners"
+
+
+def installed() -> dict[str, str]:
+    """Planners that installed packages register: name -> "module:Class" (entry points of the
+    group ``sumo_bireach.planners``), the built-in names excepted."""
+    from importlib import metadata
+
+    out = {}
+    for ep in metadata.entry_points(group=ENTRY_POINT_GROUP):
+        if ep.name not in KNOWN:
+            out[ep.name] = ep.value
+    return dict(sorted(out.items()))
+
+
 def available() -> list[str]:
-    """Names of the planners that are implemented in this installation."""
+    """Names of the planners of this installation: the built-in ones, then the installed ones."""
     out = []
     for name, (mod, _) in KNOWN.items():
         if importlib.util.find_spec(f"{__package__}.{mod}") is not None:
             out.append(name)
-    return out
+    return out + list(installed())
+
+
+def _import_spec(spec: str) -> type:
+    mod_name, _, cls_name = spec.partition(":")
+    if not mod_name or not cls_name:
+        raise InputError(f"planner {spec!r}: expected package.module:Class")
+    try:
+        obj = importlib.import_module(mod_name)
+        for part in cls_name.split("."):
+            obj = getattr(obj, part)
+    except (ImportError, AttributeError) as exc:
+        raise InputError(f"planner {spec!r} cannot be imported: {exc}") from None
+    except Exception as exc:  # noqa: BLE001 - an outside module may fail any way on import
+        raise InputError(f"planner {spec!r} failed on import: {type(exc).__name__}: {exc}"
+                         ) from None
+    return obj
 
 
 def planner_source(cls: type | None, name: str) -> str:
@@ -55,8 +92,19 @@ def planner_source(cls: type | None, name: str) -> str:
 
 
 def planner_class(name: str) -> type[Planner]:
-    """The class for a planner name, or an InputError listing the available ones."""
-    if name not in KNOWN or name not in available():
-        raise InputError(f"unknown planner {name!r} (available: {', '.join(available())})")
-    mod, cls = KNOWN[name]
-    return getattr(importlib.import_module(f"{__package__}.{mod}"), cls)
+    """The class for a planner name (built-in, installed, or ``module:Class``), or an
+    InputError listing the available ones."""
+    if ":" in name:
+        cls = _import_spec(name)
+    elif name in KNOWN and importlib.util.find_spec(f"{__package__}.{KNOWN[name][0]}"):
+        mod, attr = KNOWN[name]
+        return getattr(importlib.import_module(f"{__package__}.{mod}"), attr)
+    elif name in installed():
+        cls = _import_spec(installed()[name])
+    else:
+        raise InputError(f"unknown planner {name!r} (available: {', '.join(available())}; "
+                         "or package.module:Class)")
+    if not (isinstance(cls, type) and issubclass(cls, Planner)):
+        raise InputError(f"planner {name!r}: {cls!r} is not a subclass of "
+                         "sumo_bireach.api.Planner")
+    return cls

@@ -13,7 +13,6 @@ Both executors yield :class:`TaskResult` in completion order; the sweep sorts.
 from __future__ import annotations
 
 import collections
-import importlib
 import os
 import signal
 import time
@@ -67,17 +66,12 @@ class TaskResult:
 
 
 def resolve_planner(spec: str):
-    """A planner class from a registry name or a ``module:Class`` spec (e.g. a test planner).
+    """A planner class from a registry name, an installed planner's name or a ``module:Class``
+    spec (see :func:`~sumo_bireach.planners.registry.planner_class`).
 
     Raises:
         InputError: unknown name, or a spec that cannot be imported.
     """
-    if ":" in spec:
-        mod_name, _, cls_name = spec.partition(":")
-        try:
-            return getattr(importlib.import_module(mod_name), cls_name)
-        except (ImportError, AttributeError) as exc:
-            raise InputError(f"planner {spec!r} cannot be imported: {exc}") from None
     from ..planners.registry import planner_class
 
     return planner_class(spec)
@@ -388,10 +382,19 @@ def _ray_execute(task: Task, config: Config) -> TaskResult:
 
 
 class RayExecutor:
-    """Runs tasks as Ray tasks (one CPU each, no retries) on an existing or a local Ray.
+    """Runs tasks as Ray tasks (one CPU each) on an existing cluster or a local Ray.
 
     Network folders must be readable at the same path on every Ray node (a shared filesystem).
+    Nodes may join while the sweep runs (the number of tasks in flight follows the cluster's
+    CPUs) or die: a task lost with its node is submitted again (up to
+    ``NODE_LOSS_RETRIES`` times); a task whose own worker crashed is an error row, once, never
+    retried into the same crash. With ``address`` on a loopback address (a cluster started on
+    this machine with ``--node-ip-address 127.0.0.x``) the driver joins the node of that
+    address.
     """
+
+    NODE_LOSS_RETRIES = 3
+    RESCAN_S = 2.0
 
     name = "ray"
 
@@ -409,14 +412,26 @@ class RayExecutor:
             kwargs: dict[str, Any] = {"include_dashboard": False, "logging_level": "warning",
                                       "log_to_driver": False}
             if address:
-                ray.init(address=address, **kwargs)
-            else:
-                ray.init(num_cpus=jobs, **kwargs)
+                host = address.rsplit(":", 1)[0]
+                if host.startswith("127."):
+                    kwargs["_node_ip_address"] = host
+                try:
+                    ray.init(address=address, **kwargs)
+                except (ConnectionError, RuntimeError, ValueError) as exc:
+                    first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+                    raise InputError(f"--ray-address {address}: cannot join the Ray cluster "
+                                     f"({first})") from None
+            else:  # a new Ray of our own, never one that `ray start` left behind
+                ray.init(address="local", num_cpus=jobs, **kwargs)
             self._owns = True
-        cpus = int(ray.cluster_resources().get("CPU", 1))
-        self._slots = max(1, min(cpus, jobs) if jobs else cpus)
+        self._jobs = jobs
+        self._slots = self._cluster_slots()
         self._fn = ray.remote(num_cpus=1, max_retries=0)(_ray_execute)
         self._config_ref = ray.put(config)
+
+    def _cluster_slots(self) -> int:
+        cpus = int(self._ray.cluster_resources().get("CPU", 1))
+        return max(1, min(cpus, self._jobs) if self._jobs else cpus)
 
     @property
     def slots(self) -> int:
@@ -448,18 +463,24 @@ class RayExecutor:
         ray = self._ray
         pending = collections.deque(tasks)
         inflight: dict[Any, tuple[Task, float]] = {}  # ref -> (task, when it was submitted)
+        lost: collections.Counter = collections.Counter()  # task -> times its node died
         limit_s = self.task_timeout_s
-        limit = self._slots if limit_s else 2 * self._slots
+        rescan = time.monotonic() + self.RESCAN_S
         try:
             while pending or inflight:
+                if time.monotonic() >= rescan:  # nodes come and go
+                    self._slots, rescan = self._cluster_slots(), time.monotonic() + self.RESCAN_S
+                limit = self._slots if limit_s else 2 * self._slots
                 while pending and len(inflight) < limit:
                     task = pending.popleft()
                     inflight[self._fn.remote(task, self._config_ref)] = (task, time.monotonic())
-                timeout = None
+                timeout = self.RESCAN_S
                 if limit_s:
                     oldest = min(t0 for _, t0 in inflight.values())
-                    timeout = max(oldest + limit_s - time.monotonic(), 0.0)
+                    timeout = min(timeout, max(oldest + limit_s - time.monotonic(), 0.0))
                 done, _ = ray.wait(list(inflight), num_returns=1, timeout=timeout)
+                if not done and not limit_s:
+                    continue
                 if not done:  # a task has taken too long
                     now = time.monotonic()
                     for ref in [r for r, (_, t0) in inflight.items() if now - t0 >= limit_s]:
@@ -473,6 +494,14 @@ class RayExecutor:
                     task, _ = inflight.pop(ref)
                     try:
                         yield ray.get(ref)
+                    except ray.exceptions.NodeDiedError:
+                        # the node went away, not the run: run it elsewhere
+                        lost[task] += 1
+                        if lost[task] <= self.NODE_LOSS_RETRIES:
+                            pending.appendleft(task)
+                            continue
+                        msg = f"Ray node died {lost[task]} times under this run"
+                        yield TaskResult(task, failure_row(task, self.config, msg), 0.0)
                     except ray.exceptions.RayError as exc:
                         first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
                         msg = f"Ray task failed ({type(exc).__name__}): {first}"

@@ -16,7 +16,8 @@ from pathlib import Path
 from typing import Any
 
 from .. import __version__
-from ..config import Config
+from ..config import Config, TrafficModel
+from ..errors import InputError
 from ..network import RoadMap
 from ..planners.oracle import plan_from
 from ..planners.st_search import Plan
@@ -29,6 +30,20 @@ FEASIBILITY_COLUMNS = (
     "collision_free_until_s", "blockers", "search_ms", "error", "package_version", "config_hash",
 )
 FEASIBILITY_HEADER = ",".join(FEASIBILITY_COLUMNS) + "\n"
+
+
+def applies(config: Config) -> bool:
+    """Whether the others' futures are known, so that feasibility is defined: only when they
+    keep their constant speeds (``traffic.model = "constant"``); when SUMO drives them they
+    react to the ego, and no search before the run can know what they will do."""
+    return config.traffic.model is TrafficModel.CONSTANT
+
+
+def check_oracle(planners, config: Config) -> None:
+    """The oracle needs the others' futures: refuse it under reacting traffic."""
+    if "oracle" in planners and not applies(config):
+        raise InputError('the oracle knows the others\' futures only with traffic.model = '
+                         '"constant" (under "sumo" they react to the ego)')
 
 
 def scenario_plan(rm: RoadMap, sc: Scenario, config: Config) -> Plan:

@@ -104,6 +104,7 @@ def _stats(rows: Sequence[Mapping[str, str]]) -> dict[str, Any]:
     avoidable = sum(1 for r in coll if r.get("feasible") == "true")
     infeasible = len({(r["network"], r["scenario_index"]) for r in rows
                       if r.get("feasible") == "false"})
+    judged = any(r.get("feasible") in ("true", "false") for r in ok)
     lo, hi = wilson(counts["collision"], n)
     return {
         "runs": len(rows), "finished": n, "errors": counts["error"],
@@ -111,7 +112,7 @@ def _stats(rows: Sequence[Mapping[str, str]]) -> dict[str, Any]:
         "collision_rate_lo": lo if n else None, "collision_rate_hi": hi if n else None,
         "collisions": counts["collision"], "goals": counts["goal"],
         "avoidable_collisions": avoidable,
-        "avoidable_collision_rate": avoidable / n if n else None,
+        "avoidable_collision_rate": avoidable / n if n and judged else None,
         "infeasible_scenarios": infeasible,
         "unobserved_collisions": unobserved,
         "unobserved_collision_rate": unobserved / n if n else None,

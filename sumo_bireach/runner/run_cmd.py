@@ -79,12 +79,14 @@ def run_command(args, config: Config) -> int:
     check_outputs(args)
     sc, rm, config = resolve_target(args.target, args.seed, args.index, config, args)
     record = bool(args.trace or args.plot or getattr(args, "explain", None))
-    from .feasibility import feasible_text, scenario_plan
+    from .feasibility import applies, check_oracle, feasible_text, scenario_plan
 
+    check_oracle([args.planner], config)
+    plan = None
     try:
-        plan = scenario_plan(rm, sc, config)
+        if applies(config):
+            plan = scenario_plan(rm, sc, config)
     except Exception as exc:  # noqa: BLE001 - the run itself reports what is wrong
-        plan = None
         print(f"sumo-bireach: warning: feasibility search failed: {exc}", file=sys.stderr)
     with tempfile.TemporaryDirectory(prefix="sumo-bireach-export-") as tmp:
         extra = fcd_args(Path(tmp) / FCD_FILE) if args.export_sumo else ()

@@ -31,6 +31,8 @@ from .executors import FEASIBILITY, Task, make_executor, resolve_planner, usable
 from .feasibility import (
     FEASIBILITY_CSV,
     FEASIBILITY_HEADER,
+    applies,
+    check_oracle,
     feasibility_text,
     format_feasibility,
     read_feasibility,
@@ -266,6 +268,7 @@ def run_sweep(networks: Sequence[NetworkRef], planners: Sequence[str], scenarios
     if not networks:
         raise InputError("no networks to sweep")
     planners = check_planners(planners)
+    check_oracle(planners, config)
     out = Path(out)
     from ..outputs import check_output_dir
 
@@ -295,7 +298,7 @@ def _sweep(networks, planners, scenarios, root_seed, out, config, executor, exec
     bar = None
     try:
         if todo:
-            verdicts = _feasibility_phase(out, todo, executor, progress)
+            verdicts = _feasibility_phase(out, todo, executor, progress, config)
             todo = [replace(t, feasible=verdicts.get((t.network, t.index), "")) for t in todo]
         bar = Progress(len(wanted), resumed, enabled=progress)
         with RunsJournal(out / RUNS_CSV) as journal:
@@ -330,11 +333,13 @@ def _sweep(networks, planners, scenarios, root_seed, out, config, executor, exec
                        error_rows=errors, cpu_s=dict(cpu), sims=dict(sims))
 
 
-def _feasibility_phase(out: Path, todo: list[Task], executor, progress: bool
-                       ) -> dict[tuple[str, int], str]:
+def _feasibility_phase(out: Path, todo: list[Task], executor, progress: bool,
+                       config: Config) -> dict[tuple[str, int], str]:
     """Make sure every scenario of ``todo`` has its feasibility verdict in feasibility.csv (one
     search per scenario, in parallel; rows that failed are tried again); returns the verdicts
     by (network, scenario index)."""
+    if not applies(config):
+        return {}  # reacting traffic: the others' futures are unknown, so is feasibility
     path = out / FEASIBILITY_CSV
     known = read_feasibility(path)
     scen = {(t.network, t.index): t for t in todo}

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
-from ..config import Config
+from ..config import Config, TrafficModel
 from ..errors import SumoError
 from ..network import RoadMap
 from ..scenario import Scenario
@@ -22,6 +22,9 @@ from ..sumo_tools import tool_path
 
 EGO_ID = "ego"
 SPEED_FACTOR = 100.0
+# The others' driver under traffic.model = "sumo": SUMO's defaults for a passenger car.
+SUMO_DRIVER = ('minGap="2.5" accel="2.6" decel="4.5" emergencyDecel="9" tau="1" '
+               'carFollowModel="Krauss"')
 
 
 @dataclass(frozen=True)
@@ -55,11 +58,14 @@ def routes_xml(scenario: Scenario, rm: RoadMap, config: Config) -> str:
     # The speedFactor lets constant speeds above a lane's limit stand at departure (SUMO refuses
     # a departSpeed beyond limit x speedFactor; a living street is 2.78 m/s); speed mode 0 then
     # keeps every speed exactly, whatever the limits.
+    reacting = tr.model is TrafficModel.SUMO
     for vt, length, width in (("ego_type", ego.length_m, ego.width_m),
                               ("other_type", tr.length_m, tr.width_m)):
-        lines.append(f'  <vType id="{vt}" length="{length:.3f}" width="{width:.3f}" minGap="0" '
-                     'accel="20" decel="20" emergencyDecel="50" sigma="0" '
-                     f'speedFactor="{SPEED_FACTOR:g}" speedDev="0" maxSpeed="60" '
+        # reacting others: SUMO's Krauss model with its default car parameters, deterministic
+        dyn = (SUMO_DRIVER if reacting and vt == "other_type" else
+               'minGap="0" accel="20" decel="20" emergencyDecel="50"')
+        lines.append(f'  <vType id="{vt}" length="{length:.3f}" width="{width:.3f}" {dyn} '
+                     f'sigma="0" speedFactor="{SPEED_FACTOR:g}" speedDev="0" maxSpeed="60" '
                      'vClass="passenger"/>')
     entries = [(EGO_ID, "ego_type", scenario.ego.movement_id, 0.0, scenario.ego.start_front_s_m,
                 scenario.ego.speed_mps)]
@@ -151,21 +157,26 @@ class SumoSession:
 
     # --- stepping ------------------------------------------------------------------------------
     def step(self) -> WorldSnapshot:
-        """Advance one step; others get their constant speed, the ego its last command."""
+        """Advance one step; others get their constant speed (or SUMO drives them, with
+        ``traffic.model = "sumo"``), the ego its last command."""
         import libsumo
 
         try:
             if self._ego_speed_cmd is not None:
                 libsumo.vehicle.setSpeed(EGO_ID, self._ego_speed_cmd)
             libsumo.simulationStep()
+            reacting = self.config.traffic.model is TrafficModel.SUMO
             for vid in libsumo.simulation.getDepartedIDList():
-                # speed mode 0: no safe-speed, no accel/decel limits, no right of way
-                libsumo.vehicle.setSpeedMode(vid, 0)
                 libsumo.vehicle.setLaneChangeMode(vid, 0)
                 if vid == EGO_ID:
+                    # speed mode 0: no safe-speed, no accel/decel limits, no right of way
+                    libsumo.vehicle.setSpeedMode(vid, 0)
                     self._t0 = libsumo.simulation.getTime()
                     libsumo.vehicle.setSpeed(vid, self.scenario.ego.speed_mps)
-                else:
+                elif reacting:  # SUMO drives it, up to its sampled speed
+                    libsumo.vehicle.setMaxSpeed(vid, self._speeds[vid])
+                else:  # exactly its constant speed, whatever happens
+                    libsumo.vehicle.setSpeedMode(vid, 0)
                     libsumo.vehicle.setSpeed(vid, self._speeds[vid])
             return self._snapshot()
         except SumoError:
