@@ -114,3 +114,27 @@ def test_key_frames_show_start_end_riskiest_and_slowest_steps():
     assert key_frame_indices([], 3) == []
     no_risk = [NS(ego=s.ego, command=NS(risk=0.0)) for s in steps]
     assert key_frame_indices(no_risk, 3) == [0, 4, 9]
+
+
+def test_key_frames_show_the_whole_start_and_a_legend_of_every_kind(tmp_path):
+    from sumo_bireach.network import load_roadmap
+    from sumo_bireach.scenario import generate_scenario
+    from sumo_bireach.viz.frames import legend_handles, view_half
+
+    rm = load_roadmap(ROOT / "networks" / "austin-152393442")
+    cfg = Config()
+    sc = generate_scenario(rm, 0, 22, cfg)
+    route = rm.movements[sc.ego.movement_id]
+    half = view_half(rm, sc, route)
+    from sumo_bireach.viz.frames import _center
+
+    c = _center(rm)
+    for s in (sc.ego.start_front_s_m, sc.ego.start_front_s_m - 4.5, sc.ego.goal_front_s_m):
+        assert (abs(route.path.xy(s) - c) < half - 1.0).all()  # inside, with room
+    labels = [h.get_label() for h in legend_handles()]
+    for kind in ("buildings", "observable region", "ego", "other, observed", "other, hidden",
+                 "FRS", "BRS: other at t=0", "risk-inducing", "phantom", "goal"):
+        assert any(kind in lb for lb in labels), kind
+    res = run_episode(rm, sc, "bireach", cfg, record=True)
+    paths = plot_run(res, rm, sc, cfg, tmp_path, n_frames=2, dpi=40)
+    assert len(paths) == 2 and all(p.stat().st_size > 2000 for p in paths)

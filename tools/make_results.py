@@ -1,16 +1,29 @@
-"""Regenerate docs/results.md: the sweep over every committed network, the Baseline-1 figures,
-the benchmarks, and the machine they came from.
+"""Regenerate docs/results.md: the sweeps, their reports and raw data, the trade-off curve of
+bireach-plus, the Baseline-1 figures, the collision reruns, the benchmarks, and the machine.
 
     python tools/make_results.py --scenarios 100      # the committed version
     python tools/make_results.py --scenarios 1000     # the paper's scale (resumable)
 
-Every step is a plain `sumo-bireach` command (printed as it runs); the sweep resumes where it
-stopped, so an interrupted regeneration continues when rerun with the same arguments.
+Every step is a plain `sumo-bireach` command (printed as it runs); every sweep resumes where it
+stopped, so an interrupted regeneration continues when rerun with the same arguments. The sweeps
+(RESULTS is --results, default results/):
+
+- RESULTS/paper: every planner, root seed 0, --scenarios per intersection (the headline);
+- RESULTS/seed1: every planner, root seed 1, --side-scenarios per intersection (the check on a
+  seed nothing was tuned on);
+- RESULTS/curve-vhV: bireach-plus with the hidden-vehicle speed V in {4, 8, 10, 12} m/s
+  (6 is the default, in RESULTS/paper), --side-scenarios per intersection;
+- RESULTS/bireach-cutout: bireach with the earlier reading of observed vehicles;
+- RESULTS/traffic-sumo: every planner but the oracle with traffic.model = "sumo".
+
+Their runs (and feasibility verdicts) are copied compressed into docs/data/ (the headline's at
+its top, so that `sumo-bireach report docs/data` rebuilds docs/figures/sweep/table.md).
 """
 
 from __future__ import annotations
 
 import argparse
+import gzip
 import json
 import os
 import platform
@@ -21,8 +34,15 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
 PLANNERS = "bireach,bireach-plus,leading-edge,occluded-particles,naive,oracle"
+REACTING_PLANNERS = "bireach,bireach-plus,leading-edge,occluded-particles,naive"
+CURVE_SPEEDS = (4, 8, 10, 12)
+DEFAULT_HIDDEN_SPEED = 6
 PAPER = {"bireach": (0.20, "10 out of 74"), "occluded-particles": (1.70, "0 out of 74")}
+DATA = ROOT / "docs" / "data"
+FIGS = ROOT / "docs" / "figures"
 
 
 def _cli(*args: str, capture: bool = False) -> str:
@@ -51,95 +71,207 @@ def _machine() -> str:
             f"{platform.system()} {platform.machine()}; {versions}")
 
 
-def _bench_table(records: list[dict], keys: list[str]) -> str:
+def _md_table(records: list[dict], keys: list[str]) -> str:
     head = "| " + " | ".join(keys) + " |\n|" + "---|" * len(keys) + "\n"
     body = "".join("| " + " | ".join(f"{r.get(k, '')}" for k in keys) + " |\n" for r in records)
     return head + body
 
 
-def _sweep_note(results: Path, scenarios: int, t_sweep_s: float) -> tuple[str, str]:
-    """How much work the sweep's rows are (they may come from several resumed runs), and, below
-    100 scenarios per intersection, that this is an interim version."""
-    import csv
+def _rows(results: Path) -> list[dict[str, str]]:
+    from sumo_bireach.runner.results import read_rows
 
-    with open(results / "runs.csv", newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    core_h = sum(float(r["wall_time_s"] or 0.0) for r in rows) / 3600.0
-    nets = len({r["network"] for r in rows})
-    text = (f"The sweep has {len(rows)} runs ({nets} intersections x {scenarios} scenarios x "
-            f"{len(PLANNERS.split(','))} planners), {core_h:.1f} core-hours of simulation in "
-            f"all (the sum of the runs' wall times; the sweep resumes, so this may span several "
-            f"sittings); this regeneration's sweep step took {t_sweep_s / 60:.0f} minutes.")
-    interim = ""
-    if scenarios < 100:
-        interim = (f"\n**This is an interim version with {scenarios} scenarios per "
-                 f"intersection; the committed version is meant to have at least 100.** With "
-                 f"{scenarios} scenarios a per-intersection collision rate is a multiple of "
-                 f"{100 / scenarios:g}%, so the medians below say little and the zero-collision "
-                 f"counts carry the comparison.\n")
-    return text, interim
+    return read_rows(results / "runs.csv")
+
+
+def _core_hours(rows: list[dict[str, str]]) -> float:
+    return sum(float(r["wall_time_s"] or 0.0) for r in rows) / 3600.0
+
+
+def _gz_copy(src: Path, dst: Path) -> None:
+    """A byte-reproducible gzip copy (no name, no time stamp in the header)."""
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    with open(src, "rb") as fh, open(dst, "wb") as out:
+        with gzip.GzipFile(filename="", mode="wb", fileobj=out, mtime=0, compresslevel=9) as gz:
+            shutil.copyfileobj(fh, gz)
+
+
+def _publish(results: Path, dst: Path) -> None:
+    """runs.csv, feasibility.csv (gzip) and config.toml of a sweep into docs/data."""
+    _gz_copy(results / "runs.csv", dst / "runs.csv.gz")
+    if (results / "feasibility.csv").is_file():
+        _gz_copy(results / "feasibility.csv", dst / "feasibility.csv.gz")
+    shutil.copy(results / "config.toml", dst / "config.toml")
+
+
+def _sweeps(args, results: Path) -> dict[str, float]:
+    """Run (or resume) every sweep; returns the minutes each took this time."""
+    jobs = ["--jobs", str(args.jobs)] if args.jobs else []
+    side = str(args.side_scenarios)
+    took: dict[str, float] = {}
+
+    def sweep(name: str, *extra: str) -> None:
+        t0 = time.monotonic()
+        _cli("sweep", "networks", "--out", str(results / name), "--no-progress", *jobs, *extra)
+        took[name] = (time.monotonic() - t0) / 60.0
+
+    sweep("paper", "--scenarios", str(args.scenarios), "--planners", PLANNERS)
+    sweep("seed1", "--scenarios", side, "--seed", "1", "--planners", PLANNERS)
+    for v in CURVE_SPEEDS:
+        sweep(f"curve-vh{v}", "--scenarios", side, "--planners", "bireach-plus", "--set",
+              f"bireach_plus.hidden_speed_mps={v}")
+    sweep("bireach-cutout", "--scenarios", side, "--planners", "bireach", "--set",
+          "bireach.observed=cut-out")
+    sweep("traffic-sumo", "--scenarios", side, "--planners", REACTING_PLANNERS, "--set",
+          "traffic.model=sumo")
+    return took
+
+
+def _point(rows, label: str):
+    """(label, collision, lo, hi, goal, lo, hi) of one planner's rows, for the curve."""
+    from sumo_bireach.runner.report import planner_totals
+    from sumo_bireach.runner.stats import wilson
+
+    st = planner_totals(rows)
+    g_lo, g_hi = wilson(st["goals"], st["finished"])
+    return (label, st["collision_rate"], st["collision_rate_lo"], st["collision_rate_hi"],
+            st["goal_rate"], g_lo, g_hi)
+
+
+def _curve(results: Path, main: list[dict[str, str]], side: int) -> tuple[str, list]:
+    """bireach-plus's collision and goal rates against the hidden-vehicle speed, on the first
+    `side` scenarios of every intersection (the default from the headline sweep)."""
+    from sumo_bireach.runner.report import _pct
+
+    points, lines = [], []
+    for v in sorted((*CURVE_SPEEDS, DEFAULT_HIDDEN_SPEED)):
+        if v == DEFAULT_HIDDEN_SPEED:
+            rows = [r for r in main if r["planner"] == "bireach-plus"
+                    and int(r["scenario_index"]) < side]
+        else:
+            rows = _rows(results / f"curve-vh{v}")
+        p = _point(rows, f"{v} m/s")
+        points.append(p)
+        timeouts = sum(r["outcome"] == "timeout" for r in rows) / max(1, len(rows))
+        lines.append(f"| {v} | {len(rows)} | {_pct(p[1])} [{_pct(p[2])}, {_pct(p[3])}] "
+                     f"| {_pct(p[4])} | {_pct(timeouts)} |")
+    table = ("| hidden-vehicle speed (m/s) | runs | collision rate (%) [95% CI] | goal rate (%) "
+             "| timeout rate (%) |\n|---:|---:|---:|---:|---:|\n" + "\n".join(lines) + "\n")
+    return table, points
+
+
+def _compare(rows_a, rows_b, a: str, b: str) -> str:
+    from sumo_bireach.runner.report import compare, compare_markdown
+
+    return compare_markdown([compare(list(rows_a) + list(rows_b), a, b)])
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenarios", type=int, default=100)
-    ap.add_argument("--results", type=Path, default=ROOT / "results" / "paper")
+    ap.add_argument("--side-scenarios", type=int, default=20,
+                    help="scenarios per intersection of the side sweeps (default 20)")
+    ap.add_argument("--results", type=Path, default=ROOT / "results")
     ap.add_argument("--jobs", type=int, default=None)
     ap.add_argument("--skip-bench", action="store_true", help="keep the benchmark section out")
     args = ap.parse_args(argv)
     t0 = time.monotonic()
-    jobs = ["--jobs", str(args.jobs)] if args.jobs else []
-    _cli("sweep", "networks", "--scenarios", str(args.scenarios), "--planners", PLANNERS,
-         "--out", str(args.results), "--no-progress", *jobs)
-    t_sweep = time.monotonic() - t0
-    sweep_note, interim = _sweep_note(args.results, args.scenarios, t_sweep)
-    figs = ROOT / "docs" / "figures"
-    shutil.rmtree(figs, ignore_errors=True)
-    _cli("report", str(args.results), "--out", str(figs / "sweep"))
-    _cli("figures", "baseline1", "--out", str(figs / "baseline1"))
-    kinds = [sys.executable, str(ROOT / "tools" / "collision_kinds.py"), str(args.results),
-             "--networks", str(ROOT / "networks"), *jobs]
-    print("$ python tools/collision_kinds.py " + " ".join(kinds[2:]), flush=True)
-    subprocess.run(kinds, cwd=ROOT, check=True, stdout=subprocess.DEVNULL)
-    collisions = (args.results / "collisions.md").read_text()
-    shutil.copy(args.results / "collisions.csv", figs / "sweep" / "collisions.csv")
-    table = (args.results / "table.md").read_text()
-    b1 = (figs / "baseline1" / "baseline1.md").read_text()
-    b1_seeds = (figs / "baseline1" / "baseline1-seeds.md").read_text()
-    b1_arrivals = (figs / "baseline1" / "baseline1-arrivals.md").read_text()
+    results = args.results
+    took = _sweeps(args, results)
+    t_sweeps = time.monotonic() - t0
+
+    from sumo_bireach.viz.report_plots import tradeoff_plot
+
+    shutil.rmtree(FIGS, ignore_errors=True)
+    shutil.rmtree(DATA, ignore_errors=True)
+    _cli("report", str(results / "paper"), "--out", str(FIGS / "sweep"))
+    _cli("report", str(results / "seed1"), "--out", str(FIGS / "seed1"))
+    _cli("report", str(results / "traffic-sumo"), "--out", str(FIGS / "traffic-sumo"))
+    _publish(results / "paper", DATA)
+    for name in ("seed1", *(f"curve-vh{v}" for v in CURVE_SPEEDS), "bireach-cutout",
+                 "traffic-sumo"):
+        _publish(results / name, DATA / name)
+
+    main_rows = _rows(results / "paper")
+    curve_md, points = _curve(results, main_rows, args.side_scenarios)
+    tradeoff_plot(main_rows, FIGS / "sweep" / "tradeoff.png", extra=points,
+                  curve_label=f"bireach-plus by hidden-vehicle speed ({args.side_scenarios} "
+                              "scenarios per intersection)")
+    side_faithful = [r for r in main_rows if r["planner"] == "bireach"
+                     and int(r["scenario_index"]) < args.side_scenarios]
+    cut = [dict(r, planner="bireach (cut-out)") for r in _rows(results / "bireach-cutout")]
+    cutout_md = _compare(side_faithful, cut, "bireach", "bireach (cut-out)")
+
+    _cli("figures", "baseline1", "--out", str(FIGS / "baseline1"))
+    kinds = {}
+    for name in ("paper", "traffic-sumo"):
+        cmd = [sys.executable, str(ROOT / "tools" / "collision_kinds.py"), str(results / name),
+               "--networks", str(ROOT / "networks")]
+        if args.jobs:
+            cmd += ["--jobs", str(args.jobs)]
+        print("$ python tools/collision_kinds.py " + " ".join(cmd[2:]), flush=True)
+        subprocess.run(cmd, cwd=ROOT, check=True, stdout=subprocess.DEVNULL)
+        kinds[name] = (results / name / "collisions.md").read_text()
+    shutil.copy(results / "paper" / "collisions.csv", FIGS / "sweep" / "collisions.csv")
+    shutil.copy(results / "traffic-sumo" / "collisions.csv",
+                FIGS / "traffic-sumo" / "collisions.csv")
+
+    table = (FIGS / "sweep" / "table.md").read_text()
+    seed1_table = (FIGS / "seed1" / "table.md").read_text()
+    sumo_table = (FIGS / "traffic-sumo" / "table.md").read_text()
+    b1 = (FIGS / "baseline1" / "baseline1.md").read_text()
+    b1_seeds = (FIGS / "baseline1" / "baseline1-seeds.md").read_text()
+    b1_arrivals = (FIGS / "baseline1" / "baseline1-arrivals.md").read_text()
     bench = ""
     if not args.skip_bench:
         planners = json.loads(_cli("bench", "planners", "--planners",
-                                   "bireach,leading-edge,occluded-particles,naive", "--json",
-                                   capture=True))
-        sweep = json.loads(_cli("bench", "sweep", "--json", capture=True))
+                                   "bireach,bireach-plus,leading-edge,occluded-particles,naive",
+                                   "--json", capture=True))
+        feas = json.loads(_cli("bench", "feasibility", "--json", capture=True))
+        sweep = json.loads(_cli("bench", "sweep", "--planners",
+                                "bireach,bireach-plus,leading-edge,occluded-particles,naive,"
+                                "oracle", "--json", capture=True))
         bench = ("## Benchmarks\n\n`sumo-bireach bench planners --json` (median and p95 of "
                  "`plan()` over 200 calls after warm-up, recorded observations):\n\n"
-                 + _bench_table(planners, ["planner", "particles", "case", "occluded_m",
-                                           "median_ms", "p95_ms"])
+                 + _md_table(planners, ["planner", "particles", "case", "occluded_m",
+                                        "median_ms", "p95_ms", "ratio_heavy_light"])
+                 + "\n`sumo-bireach bench feasibility --json` (the exact oracle's search, "
+                   "per scenario, 2 scenarios of every committed intersection; the baseline is "
+                   "one `naive` simulation of the same scenario):\n\n"
+                 + _md_table([feas], ["scenarios", "feasible", "search_median_ms",
+                                      "search_p95_ms", "search_max_ms", "naive_sim_median_ms",
+                                      "ratio_search_to_sim"])
                  + "\n`sumo-bireach bench sweep --json`:\n\n"
-                 + _bench_table(sweep, ["planner", "jobs", "sims", "sims_per_s",
-                                        "core_s_per_sim"]) + "\n")
-    pngs = sorted(p.relative_to(ROOT / "docs") for p in figs.rglob("*.png")
+                 + _md_table(sweep, ["planner", "jobs", "sims", "sims_per_s",
+                                     "core_s_per_sim"]) + "\n")
+    pngs = sorted(p.relative_to(ROOT / "docs") for p in FIGS.rglob("*.png")
                   if "frame_" not in p.name or p.name.endswith("000.png"))
     figures = "".join(f"![{p.stem}]({p.as_posix()})\n" for p in pngs)
     paper = "".join(f"| {k} | {v[0]:.2f}% | {v[1]} |\n" for k, v in PAPER.items())
     disc = ROOT / "docs" / "discussion.md"  # written by hand from the numbers; not regenerated
     discussion = disc.read_text() if disc.is_file() else "(docs/discussion.md is missing)\n"
+    core_h = {name: _core_hours(_rows(results / name)) for name in
+              ("paper", "seed1", "traffic-sumo")}
     elapsed = time.monotonic() - t0
-    extra_min = (elapsed - t_sweep) / 60.0
     text = f"""# Results
 
 Regenerated by `python tools/make_results.py --scenarios {args.scenarios}` on: {_machine()}.
-{sweep_note} Report, figures, the collision reruns and the benchmarks took {extra_min:.1f} minutes
-more.
-{interim}
+The headline sweep has {len(main_rows)} runs (74 intersections x {args.scenarios} scenarios x
+{len(PLANNERS.split(','))} planners), {core_h['paper']:.1f} core-hours of simulation (the sum
+of the runs' wall times; the sweeps resume, so this may span several sittings); the side sweeps
+({args.side_scenarios} scenarios per intersection) add {core_h['seed1']:.1f} (seed 1) and
+{core_h['traffic-sumo']:.1f} (reacting traffic) core-hours and the curve a little more. This
+regeneration's sweep steps took {t_sweeps / 60:.0f} minutes, the rest
+{(elapsed - t_sweeps) / 60:.1f}.
+The raw runs of every sweep are in `docs/data/` (`sumo-bireach report docs/data` rebuilds the
+headline table below byte for byte).
+
 The baselines `leading-edge` (Orzechowski et al. 2018) and `occluded-particles` (Yu et al. 2019)
 are **our reimplementations from the papers' descriptions, not the authors' code**
-(docs/baselines.md says what we assumed). `naive` and `oracle` are references; `oracle` sees
-hidden vehicles.
+(docs/baselines.md says what we assumed). `bireach-plus` is ours, beyond the paper. `naive` and
+`oracle` are references; `oracle` knows the others' futures and is exact: a collision in a
+scenario it calls feasible was avoidable.
 
-## Table 1 form: {args.scenarios} scenarios at each committed intersection
+## Table 1 form: {args.scenarios} scenarios at each committed intersection, root seed 0
 
 {table}
 The paper's numbers (74 intersections x 1000 scenarios):
@@ -156,7 +288,41 @@ the two vehicles just before the impact: headings within 45° and the other behi
 "crossing". "First seen": how long before the impact, and from how far, the ego first observed
 the vehicle it collided with.
 
-{collisions}
+{kinds['paper']}
+## The same on root seed 1 ({args.side_scenarios} scenarios per intersection)
+
+Nothing was tuned on these scenarios.
+
+{seed1_table}
+## bireach-plus: safety against progress
+
+bireach-plus judges a crossing against every vehicle that may hide behind the view at an
+assumed speed (`bireach_plus.hidden_speed_mps`, default {DEFAULT_HIDDEN_SPEED} m/s). The same
+{args.side_scenarios} scenarios per intersection with that speed varied (the default's runs are
+the headline sweep's first {args.side_scenarios} scenarios):
+
+{curve_md}
+The curve, beside every planner's headline point (95% intervals), is `figures/sweep/tradeoff.png`
+below.
+
+## bireach, two readings of observed vehicles
+
+The faithful reading (a hypothesis that starts on an observed vehicle is that vehicle) against
+the earlier one (observed footprints only cut out of the observable region), on the same
+{args.side_scenarios} scenarios per intersection:
+
+{cutout_md}
+## Reacting traffic: `traffic.model = "sumo"` ({args.side_scenarios} scenarios per intersection)
+
+The same scenarios, but SUMO drives the others (Krauss car-following, the junction right-of-way
+netconvert set, the sampled speed as desired speed): they brake for the ego and yield where the
+rules say. The oracle is left out (the others' futures depend on the ego), and so is the
+feasibility verdict.
+
+{sumo_table}
+How these collide:
+
+{kinds['traffic-sumo']}
 ## Baseline 1: the two recreated scenarios of Orzechowski et al.
 
 {b1}
@@ -181,7 +347,8 @@ planners over a range of arrival times (min v: lowest speed; stood: time below 0
 
 {discussion}"""
     (ROOT / "docs" / "results.md").write_text(text)
-    print(f"wrote docs/results.md ({elapsed:.0f} s)")
+    print(f"wrote docs/results.md ({elapsed:.0f} s; sweeps: "
+          + ", ".join(f"{k} {v:.0f} min" for k, v in took.items()) + ")")
     return 0
 
 

@@ -32,6 +32,9 @@ _THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
                "NUMEXPR_NUM_THREADS", "VECLIB_MAXIMUM_THREADS")
 
 
+FEASIBILITY = ""  # the planner field of a feasibility task
+
+
 @dataclass(frozen=True)
 class Task:
     """One run: a scenario of a network, faced by one planner; or, with ``planner`` empty
@@ -51,9 +54,6 @@ class Task:
     @property
     def is_feasibility(self) -> bool:
         return self.planner == FEASIBILITY
-
-
-FEASIBILITY = ""  # the planner field of a feasibility task
 
 
 @dataclass(frozen=True)

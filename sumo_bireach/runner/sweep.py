@@ -329,7 +329,9 @@ def _sweep(networks, planners, scenarios, root_seed, out, config, executor, exec
     summary_path, table_path, text = write_reports(rows, out)
     return SweepResult(out=out, requested=len(wanted), resumed=resumed, ran=len(todo),
                        errors=len(errors), wall_s=wall, rows_total=len(rows), table=text,
-                       files=[out / RUNS_CSV, summary_path, table_path, out / CONFIG_TOML],
+                       files=[out / RUNS_CSV, *([out / FEASIBILITY_CSV]
+                                                 if (out / FEASIBILITY_CSV).is_file() else []),
+                              summary_path, table_path, out / CONFIG_TOML],
                        error_rows=errors, cpu_s=dict(cpu), sims=dict(sims))
 
 

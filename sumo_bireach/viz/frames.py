@@ -51,6 +51,41 @@ def _center(rm) -> np.ndarray:
     return np.array([(rm.bbox[0] + rm.bbox[2]) / 2, (rm.bbox[1] + rm.bbox[3]) / 2])
 
 
+def view_half(rm, scenario, route) -> float:
+    """Half the side of the square view: at least VIEW_HALF_M, and wide enough that the ego's
+    whole footprint at its start, and the goal, are inside with a margin."""
+    center = _center(rm)
+    start = route.path.xy(scenario.ego.start_front_s_m - 0.5 * 4.5)
+    goal = route.path.xy(scenario.ego.goal_front_s_m)
+    reach = max(np.abs(start - center).max(), np.abs(goal - center).max()) + 8.0
+    return max(VIEW_HALF_M, float(reach))
+
+
+def legend_handles() -> list:
+    """Proxy artists for every kind of thing a frame may show."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    return [
+        Patch(facecolor="0.6", edgecolor="0.45", label="buildings"),
+        Patch(facecolor=(0.2, 0.75, 0.3, 0.35), edgecolor=(0.1, 0.5, 0.2, 0.8),
+              label="observable region"),
+        Patch(facecolor="tab:blue", edgecolor="navy", label="ego"),
+        Patch(facecolor="tab:red", edgecolor="darkred", label="other, observed"),
+        Patch(facecolor="none", edgecolor="darkred", linestyle="--", label="other, hidden"),
+        Line2D([], [], ls="none", marker="o", ms=3, color="tab:blue", alpha=0.6,
+               label="FRS: ego at T (particles)"),
+        Line2D([], [], ls="none", marker="o", ms=3, color="0.35", alpha=0.5,
+               label="BRS: other at t=0, ruled out (w_s = 1)"),
+        Line2D([], [], ls="none", marker="o", ms=4, color="#c0392b",
+               label="BRS: risk-inducing, colour 1 - w_s"),
+        Line2D([], [], ls="none", marker="x", ms=6, color="darkred",
+               label="phantom (leading edge)"),
+        Line2D([], [], ls="none", marker="*", ms=12, color="gold",
+               markeredgecolor="darkgoldenrod", label="goal"),
+    ]
+
+
 def draw_frame(ax, rec, rm, scenario, route, half: float = VIEW_HALF_M,
                static: bool = True) -> None:
     """One key frame of a recorded step on a matplotlib axis (static=False: dynamic parts only,
@@ -134,32 +169,49 @@ def plot_run(result, rm, scenario, config, out_dir: Path, n_frames: int = 6,
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     route = rm.movements[scenario.ego.movement_id]
+    half = view_half(rm, scenario, route)
     written = []
-    fig, ax = plt.subplots(figsize=(6, 6))
+    fig, ax = plt.subplots(figsize=(8.6, 6))
+    fig.subplots_adjust(left=0.08, right=0.66)
+    _legend(fig)
     for i in key_frame_indices(result.steps, n_frames):
         ax.clear()
-        draw_frame(ax, result.steps[i], rm, scenario, route)
+        draw_frame(ax, result.steps[i], rm, scenario, route, half)
         path = out_dir / f"frame_{i:03d}.png"
-        fig.savefig(path, dpi=dpi, bbox_inches="tight")
+        fig.savefig(path, dpi=dpi)
         written.append(path)
     if animate and result.steps:
-        written.append(_gif(fig, ax, result, rm, scenario, route, out_dir / "run.gif"))
+        written.append(_gif(fig, ax, result, rm, scenario, route, out_dir / "run.gif", half))
     plt.close(fig)
     return written
 
 
-def _gif(fig, ax, result, rm, scenario, route, path: Path, every: int = 2) -> Path:
+def _legend(fig) -> None:
+    """The legend and the w_s colour scale, right of the map (drawn once per figure)."""
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import Normalize
+
+    fig.legend(handles=legend_handles(), loc="upper left", bbox_to_anchor=(0.67, 0.93),
+               fontsize=7, frameon=False)
+    cax = fig.add_axes((0.69, 0.12, 0.02, 0.25))
+    cb = fig.colorbar(ScalarMappable(norm=Normalize(0, 1), cmap="Reds"), cax=cax)
+    cb.set_label("BRS risk, 1 - w_s", fontsize=7)
+    cb.ax.tick_params(labelsize=6)
+
+
+def _gif(fig, ax, result, rm, scenario, route, path: Path, half: float,
+         every: int = 2) -> Path:
     from PIL import Image
 
     images = []
     ax.clear()
-    _draw_static(ax, rm, _center(rm), VIEW_HALF_M)
+    _draw_static(ax, rm, _center(rm), half)
     static = set(ax.patches) | set(ax.collections) | set(ax.lines)
     for rec in result.steps[::every]:
         for artist in list(ax.patches) + list(ax.collections) + list(ax.lines):
             if artist not in static:
                 artist.remove()
-        draw_frame(ax, rec, rm, scenario, route, static=False)
+        draw_frame(ax, rec, rm, scenario, route, half, static=False)
         fig.canvas.draw()
         buf = np.asarray(fig.canvas.buffer_rgba())[..., :3]
         images.append(Image.fromarray(buf.copy()).quantize(colors=64, method=2))
