@@ -202,6 +202,7 @@ def obstacles(route: Movement, ego_length_m: float, ego_width_m: float,
         hv.append(np.full(int(hit.sum()), j))
         hk.append(ks[kk[hit]])
         hc.append(cells[hit])
+
     def cat(xs: list[np.ndarray]) -> np.ndarray:
         return np.concatenate(xs).astype(np.int64) if xs else np.zeros(0, np.int64)
 
