@@ -25,6 +25,16 @@ def test_mcnemar_exact_closed_forms():
     assert round(mcnemar_exact(11, 1), 3) == 0.006
 
 
+def test_mcnemar_exact_on_a_large_sweep():
+    # a 44 400-run sweep pairs thousands of goal outcomes: 2.0**n overflows a float past n = 1023
+    assert mcnemar_exact(1500, 1500) == 1.0
+    # 600 against 0: p = 2 / 2^600, representable
+    assert mcnemar_exact(0, 600) == pytest.approx(2.0 ** -599, rel=1e-12)
+    assert mcnemar_exact(0, 2000) == 0.0  # below the smallest float, not an error
+    # symmetric binomial: 2 * P(X <= 990) for X ~ Bin(2000, 1/2), normal approximation z = -0.47
+    assert mcnemar_exact(990, 1010) == pytest.approx(0.67, abs=0.01)
+
+
 def test_wilson_interval_closed_forms():
     lo, hi = wilson(0, 10)
     z = 1.959963984540054
@@ -62,3 +72,14 @@ def test_bootstrap_intervals_cover_the_truth_about_95_percent(statistic):
         hits += lo <= truth <= hi
     share = hits / reps
     assert 0.90 <= share <= 0.99, share
+
+
+def test_zero_count_interval_holds_its_estimate():
+    # 30 networks with no collision, 40 with exactly one in 100 runs: the count is 30, and a
+    # second-stage resample (which turns a single collision into none 37% of the time) must not
+    # push the interval above it
+    events = np.array([0] * 30 + [1] * 40)
+    runs = np.full(70, 100)
+    z = bootstrap_rates(events, runs).zero
+    assert z[0] <= 30 <= z[1]
+    assert z[1] - z[0] < 20  # a binomial spread over 70 networks, sd about 4

@@ -11,7 +11,8 @@ Definitions:
   mean time to goal is over ``goal`` runs;
 - table.md follows the paper's Table 1: per planner, the median over intersections of the
   per-intersection collision rate and how many intersections had no collision, each with a 95%
-  two-stage bootstrap interval (networks, then runs within them), the pooled rate with its
+  two-stage bootstrap interval (networks, then runs within them; the zero-collision count over
+  networks alone, see stats.bootstrap_rates), the pooled rate with its
   interval, and the avoidable collision rate (collisions in feasible scenarios);
 - the paired comparisons take the scenarios that both planners finished: how many collide (or
   reach the goal) under both, under one only, under neither, the exact McNemar p-value of the
@@ -330,7 +331,9 @@ def table_markdown(rows: Sequence[Mapping[str, str]],
          "rerun). Collision rate: collisions over the finished runs of a planner at one "
          "intersection; the median is taken over intersections (those with a finished run); "
          "the all-runs rate pools every intersection's runs. Intervals: 95% two-stage "
-         "bootstrap (intersections, then runs within them; fixed seed). Avoidable: collisions "
+         "bootstrap (intersections, then runs within them; fixed seed); for the "
+         "zero-collision count over intersections only, since resampling an intersection's "
+         "runs can drop its only collision but never add one. Avoidable: collisions "
          "in scenarios that the exact oracle's search calls feasible (a collision-free plan "
          "to the goal exists), over the finished runs. Infeasible scenarios: those with no "
          "such plan (the same for every planner). Collisions in brackets: those with a vehicle "

@@ -18,13 +18,14 @@ LEVEL = 0.95
 def mcnemar_exact(b: int, c: int) -> float:
     """Two-sided exact McNemar p-value for b discordant pairs one way and c the other: under the
     null each discordant pair is a fair coin, so p = min(1, 2·P(X <= min(b, c))), X ~ Bin(b+c,
-    1/2). 1.0 when there is no discordant pair."""
+    1/2). 1.0 when there is no discordant pair. Exact integer arithmetic: a float 2**n overflows
+    beyond about 1000 discordant pairs, which a large sweep's goal comparison reaches."""
     n = b + c
     if n == 0:
         return 1.0
     k = min(b, c)
-    tail = math.fsum(math.comb(n, i) for i in range(k + 1)) / 2.0 ** n
-    return min(1.0, 2.0 * tail)
+    tail = sum(math.comb(n, i) for i in range(k + 1))
+    return min(1.0, 2 * tail / 2**n)
 
 
 def wilson(k: int, n: int, level: float = LEVEL) -> tuple[float, float]:
@@ -61,7 +62,9 @@ def bootstrap_rates(events: np.ndarray, runs: np.ndarray, seed: int = BOOTSTRAP_
     replacement; resampling n binary outcomes with replacement gives a count that is exactly
     Binomial(n, k/n), so the second stage is one binomial draw per network. The statistics are
     those of the table: the median over networks of events/runs, the pooled rate, and the number
-    of networks with no event (scaled to the number of networks).
+    of networks with no event. That count's interval comes from the first stage alone (the drawn
+    networks keep their own outcome): within a network, resampling can lose its only event but
+    never gain one, so the second stage would push the count up, past the estimate itself.
 
     Args:
         events: per network, the number of runs with the event (e.g. a collision).
@@ -82,7 +85,7 @@ def bootstrap_rates(events: np.ndarray, runs: np.ndarray, seed: int = BOOTSTRAP_
     rates = kk / n[idx]
     med = np.median(rates, axis=1)
     pooled = kk.sum(axis=1) / n[idx].sum(axis=1)
-    zero = (kk == 0).sum(axis=1).astype(float)
+    zero = (k[idx] == 0).sum(axis=1).astype(float)
     q = [100 * (1 - level) / 2, 100 * (1 + level) / 2]
 
     def interval(x: np.ndarray) -> tuple[float, float]:
