@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from sumo_bireach.config import Config, Occluders, WorldConfig
+from sumo_bireach.geometry.footprint import pairwise_overlap, rectangle_corners
 from sumo_bireach.geometry.visibility import compute_visibility
 from sumo_bireach.network import load_roadmap
 from sumo_bireach.planners.base import EgoObs, Observation, VehicleObs
@@ -151,3 +152,53 @@ def test_in_sumo_a_faster_car_merging_behind_does_not_hit_it(rm_open, arrival_s,
     assert hit["outcome"] == "collision" and hit["collision_other"] == "o0"
     res = _episode(rm_open, cfg, RIGHT, [other])
     assert res.row["outcome"] == "goal", res.row
+
+
+@pytest.mark.parametrize("sumo_pose", [True, pytest.param(False, marks=pytest.mark.xfail(
+    strict=True, reason="the path-point pose misses SUMO's footprint on tight turns"))])
+def test_gate_tables_hold_every_sumo_footprint_overlap(sumo_pose):
+    """Where SUMO puts the two footprints (front on the lane, heading along the chord), any
+    overlap with the other grown by the margin lies inside the gate table's interval, between
+    its grid points too. The opposing left turns of austin-152393442 (a collision, standing,
+    of the sweep before the tables took SUMO's pose: the other's corner was 1.0 m and 12.5°
+    from the path-point footprint)."""
+    rm = load_roadmap(SYNTHETIC.parent / "austin-152393442", WorldConfig())
+    route = rm.movements["124953238_0>124953223#0_1"]
+    margin = Config().bireach_plus.margin_m
+    le, we, lo, wo = 4.5, 1.8, 4.5, 1.8
+    tables = [g.table for g in gates_for_route(rm, route, le, we, lo, wo, margin,
+                                               sumo_pose=sumo_pose)]
+    assert any(t.zone.other.movement_id == "128248206_1>-124953238_0" for t in tables)
+    checked = 0
+    for tab in tables:
+        # the table's rows (beyond them the corridors are more than a footprint apart), sampled
+        # off its 0.25 m grid
+        s_e = np.arange(tab.ego_s0, tab.ego_s0 + len(tab.lo) * 0.25, 0.07)
+        s_o = np.arange(0.0, tab.zone.other.length, 0.07)
+        e_xy, e_hd = route.path.vehicle_pose(s_e, le)
+        o_xy, o_hd = tab.zone.other.path.vehicle_pose(s_o, lo)
+        i, j = np.nonzero(np.hypot(*(e_xy[:, None] - o_xy[None]).transpose(2, 0, 1)) < 6.0)
+        hit = pairwise_overlap(rectangle_corners(e_xy[i], e_hd[i], le, we),
+                               rectangle_corners(o_xy[j], o_hd[j], lo + 2 * margin,
+                                                 wo + 2 * margin))
+        t_lo, t_hi = tab.lookup(s_e[i[hit]])
+        assert np.all((t_lo <= s_o[j[hit]]) & (s_o[j[hit]] <= t_hi)), tab.zone.other.movement_id
+        checked += int(hit.sum())
+    assert checked > 1000
+
+
+def test_a_stop_it_chooses_is_still_a_stop_at_the_next_step():
+    """helsinki-1372470119, scenario 78 of root seed 0: creeping towards the second lane of a
+    crossing arm, it once chose a stop that ended 0.4 mm short of that lane's zone; one step
+    later not even the emergency stop stayed out, so it counted itself committed and drove in
+    front of an observed car at 11 m/s. Every creep step must leave a stop for the next one."""
+    from sumo_bireach.scenario import generate_scenario
+
+    cfg = Config()
+    rm = load_roadmap(SYNTHETIC.parent / "helsinki-1372470119", cfg.world)
+    res = run_episode(rm, generate_scenario(rm, 0, 78, cfg), "bireach-plus", cfg, record=True)
+    modes = [st.command.explain["mode"] for st in res.steps]
+    assert "creep" in modes
+    after_creep = {b for a, b in zip(modes, modes[1:], strict=False) if a == "creep"}
+    assert "committed" not in after_creep, after_creep
+    assert res.row["outcome"] != "collision"

@@ -6,7 +6,9 @@ command is the *nominal* one and its risk regions are what ``explain`` shows. Th
 gate decides whether the ego may take that command:
 
 - **Per-zone commitment.** For each conflict zone still ahead (leading-edge's gates and overlap
-  tables), the hypotheses that could arrive there: the whole set hidden behind the leading edge
+  tables, with both footprints placed as SUMO places them: front on the lane, heading along the
+  chord from the back; the path point with the segment's heading is up to a metre off at a
+  corner on a tight turn), the hypotheses that could arrive there: the whole set hidden behind the leading edge
   of the view upstream of the zone, moving at ``hidden_speed_mps`` (so judged from the visible
   stretch upstream of *this* zone), and every observed vehicle at its measured speed. A
   candidate acceleration held for one step is *go-safe* when full acceleration afterwards clears
@@ -53,6 +55,13 @@ from .particles import frs_const_accel
 
 # Added to the stop plans' positions (m) beyond their exact stepped stop: rounding only.
 _STOP_EPS_M = 1e-3
+# Room (m) the comfortable stop plan keeps before a zone. A stop chosen now must still be
+# possible one step later, when SUMO's position and speed differ from the plan by millimetres;
+# without it the ego could creep to within a millimetre of a zone, find at the next step that
+# not even the emergency stop (which decides only whether it is committed, and keeps no room)
+# stays out, and go. Seen in the sweep: a creep that ended 0.4 mm short, then full acceleration
+# in front of an observed car.
+_STOP_ROOM_M = 0.05
 # The refuge plan brakes off the step grid; this covers the stepped stop's overshoot there.
 _STOP_BUFFER_M = 0.04
 # A refuge must leave this much room between two zones (m of centre positions); the ego stops
@@ -161,6 +170,7 @@ class BireachPlusPlanner(BireachPlanner):
         extra = 0.5 * dt * r - r * r / (2.0 * b)  # (2, C), >= 0
         stopped = tail[None, None, :] >= (v1[None, :] / b)[..., None] - 1e-12
         after[1:] += np.where(stopped, extra[..., None], 0.0) + _STOP_EPS_M
+        after[1] += _STOP_ROOM_M
         ref = np.full_like(held, -np.inf)
         if refuge_s is not None:
             pos, ok = refuge_positions(s1, v1, tail, refuge_s, ec.accel_max_mps2,
@@ -182,7 +192,7 @@ class BireachPlusPlanner(BireachPlanner):
         goal_c = (obs.goal_front_s_m if obs.goal_front_s_m is not None else route.length) \
             - 0.5 * ego.length_m
         gates = gates_for_route(obs.roadmap, route, ego.length_m, ego.width_m, len_o,
-                                cfg.traffic.width_m, pc.margin_m)
+                                cfg.traffic.width_m, pc.margin_m, sumo_pose=True)
         # an observed vehicle on a merging movement must not reach the ego on the shared lane
         # before the goal (others never yield); the hidden ones are judged up to the merge
         # (leading-edge's clearing point), after which the ego sees behind it

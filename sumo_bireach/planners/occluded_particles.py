@@ -76,16 +76,32 @@ class OverlapTable:
 
 
 def overlap_tables(rm: RoadMap, route: Movement, ego_length_m: float, ego_width_m: float,
-                   other_length_m: float, other_width_m: float, margin_m: float
-                   ) -> tuple[OverlapTable, ...]:
-    """One table per conflict zone of ``route`` (cached per network, route, sizes and margin)."""
+                   other_length_m: float, other_width_m: float, margin_m: float,
+                   sumo_pose: bool = False) -> tuple[OverlapTable, ...]:
+    """One table per conflict zone of ``route`` (cached per network, route, sizes and margin).
+
+    ``sumo_pose``: place the footprints as SUMO does (:meth:`Path.vehicle_pose`: front on the
+    path, heading along the chord from the back), not at the path point with the segment's
+    heading. On a tight turn the two differ by up to about a metre at a corner and 12° (measured
+    on the committed networks), more than the usual margin; ``bireach-plus`` uses SUMO's. The
+    baselines' committed results were computed with the path point (the default), see
+    docs/discussion.md.
+    """
     return _tables(rm, route.movement_id, round(ego_length_m, 6), round(ego_width_m, 6),
-                   round(other_length_m, 6), round(other_width_m, 6), round(margin_m, 6))
+                   round(other_length_m, 6), round(other_width_m, 6), round(margin_m, 6),
+                   bool(sumo_pose))
+
+
+def _poses(mv: Movement, s: np.ndarray, length: float, sumo_pose: bool
+           ) -> tuple[np.ndarray, np.ndarray]:
+    if sumo_pose:
+        return mv.path.vehicle_pose(s, length)
+    return mv.path.xy(s), mv.path.heading(s)
 
 
 @functools.lru_cache(maxsize=256)
-def _tables(rm: RoadMap, route_id: str, le: float, we: float, lo: float, wo: float, m: float
-            ) -> tuple[OverlapTable, ...]:
+def _tables(rm: RoadMap, route_id: str, le: float, we: float, lo: float, wo: float, m: float,
+            sumo_pose: bool = False) -> tuple[OverlapTable, ...]:
     route = rm.movements[route_id]
     lo_m, wo_m = lo + 2.0 * m, wo + 2.0 * m
     reach = 0.5 * (np.hypot(le + GRID_M, we + _CURVE_PAD_M)
@@ -97,7 +113,8 @@ def _tables(rm: RoadMap, route_id: str, le: float, we: float, lo: float, wo: flo
         s_e = np.arange(e0, min(z.ego_s_out + reach, route.length) + 1.5 * GRID_M, GRID_M)
         s_o = np.arange(max(z.other_s_in - reach, 0.0),
                         min(z.other_s_out + reach, z.other.length) + GRID_M, GRID_M)
-        e_xy, o_xy = route.path.xy(s_e), z.other.path.xy(s_o)
+        (e_xy, e_hd), (o_xy, o_hd) = (_poses(route, s_e, le, sumo_pose),
+                                      _poses(z.other, s_o, lo, sumo_pose))
         d2 = (np.sum(e_xy * e_xy, axis=1)[:, None] + np.sum(o_xy * o_xy, axis=1)[None, :]
               - 2.0 * e_xy @ o_xy.T)
         i, j = np.nonzero(d2 < reach * reach)
@@ -106,10 +123,8 @@ def _tables(rm: RoadMap, route_id: str, le: float, we: float, lo: float, wo: flo
         if len(i):
             # both footprints grown by half a grid cell at either end (and a little sideways for
             # curved paths): any overlap between grid points shows at the nearest grid points
-            ec = rectangle_corners(e_xy[i], route.path.heading(s_e[i]), le + GRID_M,
-                                   we + _CURVE_PAD_M)
-            oc = rectangle_corners(o_xy[j], z.other.path.heading(s_o[j]), lo_m + GRID_M,
-                                   wo_m + _CURVE_PAD_M)
+            ec = rectangle_corners(e_xy[i], e_hd[i], le + GRID_M, we + _CURVE_PAD_M)
+            oc = rectangle_corners(o_xy[j], o_hd[j], lo_m + GRID_M, wo_m + _CURVE_PAD_M)
             hit = pairwise_overlap(ec, oc)  # per pair, strict
             np.minimum.at(lo_k, i[hit], s_o[j[hit]])
             np.maximum.at(hi_k, i[hit], s_o[j[hit]])
