@@ -8,9 +8,10 @@ gate decides whether the ego may take that command:
 - **Per-zone commitment.** For each conflict zone still ahead (leading-edge's gates and overlap
   tables, with both footprints placed as SUMO places them: front on the lane, heading along the
   chord from the back; the path point with the segment's heading is up to a metre off at a
-  corner on a tight turn), the hypotheses that could arrive there: the whole set hidden behind the leading edge
-  of the view upstream of the zone, moving at ``hidden_speed_mps`` (so judged from the visible
-  stretch upstream of *this* zone), and every observed vehicle at its measured speed. A
+  corner on a tight turn), the hypotheses that could arrive there: the whole set hidden
+  behind the leading edge of the view upstream of the zone, moving at ``hidden_speed_mps``
+  (so judged from the visible stretch upstream of *this* zone), and every observed vehicle at
+  its measured speed. A
   candidate acceleration held for one step is *go-safe* when full acceleration afterwards clears
   every zone before any hypothesis overlaps the ego (the time the ego needs to clear each zone,
   not a fixed horizon), and *stop-safe* when braking at ``stop_decel_mps2`` afterwards stops the

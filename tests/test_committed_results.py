@@ -1,0 +1,60 @@
+"""The committed results: the raw runs in docs/data rebuild the published table byte for byte,
+and they keep the exact oracle's invariants over every committed network and scenario."""
+
+from __future__ import annotations
+
+import csv
+import gzip
+import io
+from pathlib import Path
+
+import pytest
+
+from sumo_bireach.runner.report import table_markdown
+from sumo_bireach.runner.results import read_rows
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT / "docs" / "data"
+
+pytestmark = pytest.mark.unit
+
+
+def _feasibility(folder: Path) -> list[dict[str, str]]:
+    with gzip.open(folder / "feasibility.csv.gz", "rt", newline="") as fh:
+        return list(csv.DictReader(io.StringIO(fh.read())))
+
+
+def test_report_of_the_raw_runs_is_the_published_table():
+    rows = read_rows(DATA / "runs.csv.gz")
+    assert len({r["network"] for r in rows}) == 74
+    published = (ROOT / "docs" / "figures" / "sweep" / "table.md").read_text()
+    assert table_markdown(rows) == published
+    assert published in (ROOT / "docs" / "results.md").read_text()
+
+
+@pytest.mark.parametrize("folder", [DATA, DATA / "seed1"], ids=["seed0", "seed1"])
+def test_the_oracle_invariants_hold_on_every_committed_run(folder):
+    """Once per scenario a verdict; every run that reached the goal was in a feasible scenario;
+    the oracle reaches the goal in every feasible one; an infeasible one names its blockers."""
+    feas = _feasibility(folder)
+    keys = [(f["network"], f["scenario_index"]) for f in feas]
+    assert len(keys) == len(set(keys))
+    assert all(f["feasible"] in ("true", "false") and not f["error"] for f in feas)
+    assert all(f["blockers"] for f in feas if f["feasible"] == "false")
+    verdict = dict(zip(keys, (f["feasible"] for f in feas), strict=True))
+    rows = read_rows(folder / "runs.csv.gz")
+    assert {(r["network"], r["scenario_index"]) for r in rows} == set(verdict)
+    for r in rows:
+        assert r["feasible"] == verdict[(r["network"], r["scenario_index"])]
+        if r["outcome"] == "goal":
+            assert r["feasible"] == "true", r
+        if r["planner"] == "oracle" and r["feasible"] == "true":
+            assert r["outcome"] == "goal", r
+    oracle = [r for r in rows if r["planner"] == "oracle"]
+    assert len(oracle) == len(verdict)
+    # the new oracle reaches the goal in at least as many scenarios as naive, everywhere
+    for net in {r["network"] for r in rows}:
+        goals = {p: sum(r["outcome"] == "goal" for r in rows
+                        if r["network"] == net and r["planner"] == p)
+                 for p in ("oracle", "naive")}
+        assert goals["oracle"] >= goals["naive"], (net, goals)
