@@ -9,6 +9,7 @@ import io
 from pathlib import Path
 
 import pytest
+from oracle_invariants import check_oracle_invariants
 
 from sumo_bireach.runner.report import table_markdown
 from sumo_bireach.runner.results import read_rows
@@ -37,19 +38,9 @@ def test_the_oracle_invariants_hold_on_every_committed_run(folder):
     """Once per scenario a verdict; every run that reached the goal was in a feasible scenario;
     the oracle reaches the goal in every feasible one; an infeasible one names its blockers."""
     feas = _feasibility(folder)
-    keys = [(f["network"], f["scenario_index"]) for f in feas]
-    assert len(keys) == len(set(keys))
-    assert all(f["feasible"] in ("true", "false") and not f["error"] for f in feas)
-    assert all(f["blockers"] for f in feas if f["feasible"] == "false")
-    verdict = dict(zip(keys, (f["feasible"] for f in feas), strict=True))
     rows = read_rows(folder / "runs.csv.gz")
+    verdict = check_oracle_invariants(feas, rows)
     assert {(r["network"], r["scenario_index"]) for r in rows} == set(verdict)
-    for r in rows:
-        assert r["feasible"] == verdict[(r["network"], r["scenario_index"])]
-        if r["outcome"] == "goal":
-            assert r["feasible"] == "true", r
-        if r["planner"] == "oracle" and r["feasible"] == "true":
-            assert r["outcome"] == "goal", r
     oracle = [r for r in rows if r["planner"] == "oracle"]
     assert len(oracle) == len(verdict)
     # the new oracle reaches the goal in at least as many scenarios as naive, everywhere

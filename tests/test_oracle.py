@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from oracle_invariants import check_oracle_invariants
 
 from sumo_bireach.config import Config
 from sumo_bireach.geometry.footprint import (
@@ -224,18 +225,7 @@ def test_invariants_over_every_committed_network(tmp_path, cfg):
     with open(tmp_path / "feasibility.csv", newline="") as fh:
         feas = list(csv.DictReader(fh))
     assert len(feas) == len(nets) * 3
-    assert len({(r["network"], r["scenario_index"]) for r in feas}) == len(feas)
-    for r in feas:
-        assert r["error"] == "" and r["feasible"] in ("true", "false")
-        if r["feasible"] == "false":
-            assert r["blockers"]
-    verdict = {(r["network"], r["scenario_index"]): r["feasible"] for r in feas}
     with open(tmp_path / "runs.csv", newline="") as fh:
         runs = list(csv.DictReader(fh))
     assert len(runs) == 2 * len(feas)
-    for r in runs:
-        assert r["feasible"] == verdict[(r["network"], r["scenario_index"])]
-        if r["outcome"] == "goal":
-            assert r["feasible"] == "true", r
-        if r["planner"] == "oracle" and r["feasible"] == "true":
-            assert r["outcome"] == "goal", r
+    check_oracle_invariants(feas, runs)
