@@ -99,8 +99,8 @@ def planner_class(name: str) -> type[Planner]:
     elif name in KNOWN and importlib.util.find_spec(f"{__package__}.{KNOWN[name][0]}"):
         mod, attr = KNOWN[name]
         return getattr(importlib.import_module(f"{__package__}.{mod}"), attr)
-    elif name in installed():
-        cls = _import_spec(installed()[name])
+    elif spec := installed().get(name):
+        cls = _import_spec(spec)
     else:
         raise InputError(f"unknown planner {name!r} (available: {', '.join(available())}; "
                          "or package.module:Class)")

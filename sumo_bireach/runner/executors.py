@@ -35,6 +35,11 @@ _THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
 FEASIBILITY = ""  # the planner field of a feasibility task
 
 
+def _first_line(exc: BaseException) -> str:
+    """The first line of an exception's message (its type's name when it has none)."""
+    return (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+
+
 @dataclass(frozen=True)
 class Task:
     """One run: a scenario of a network, faced by one planner; or, with ``planner`` empty
@@ -418,7 +423,7 @@ class RayExecutor:
                 try:
                     ray.init(address=address, **kwargs)
                 except (ConnectionError, RuntimeError, ValueError) as exc:
-                    first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+                    first = _first_line(exc)
                     raise InputError(f"--ray-address {address}: cannot join the Ray cluster "
                                      f"({first})") from None
             else:  # a new Ray of our own, never one that `ray start` left behind
@@ -503,7 +508,7 @@ class RayExecutor:
                         msg = f"Ray node died {lost[task]} times under this run"
                         yield TaskResult(task, failure_row(task, self.config, msg), 0.0)
                     except ray.exceptions.RayError as exc:
-                        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+                        first = _first_line(exc)
                         msg = f"Ray task failed ({type(exc).__name__}): {first}"
                         yield TaskResult(task, failure_row(task, self.config, msg), 0.0)
         except BaseException:
