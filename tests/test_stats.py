@@ -33,6 +33,9 @@ def test_mcnemar_exact_on_a_large_sweep():
     assert mcnemar_exact(0, 2000) == 0.0  # below the smallest float, not an error
     # symmetric binomial: 2 * P(X <= 990) for X ~ Bin(2000, 1/2), normal approximation z = -0.47
     assert mcnemar_exact(990, 1010) == pytest.approx(0.67, abs=0.01)
+    # counts straight from numpy or pandas sums give the same p-values, not an int64 overflow
+    assert mcnemar_exact(np.int64(29), np.int64(499)) == mcnemar_exact(29, 499) > 0.0
+    assert mcnemar_exact(np.int64(0), np.int64(190)) == pytest.approx(2.0 ** -189, rel=1e-12)
 
 
 def test_wilson_interval_closed_forms():

@@ -20,6 +20,7 @@ def mcnemar_exact(b: int, c: int) -> float:
     null each discordant pair is a fair coin, so p = min(1, 2·P(X <= min(b, c))), X ~ Bin(b+c,
     1/2). 1.0 when there is no discordant pair. Exact integer arithmetic: a float 2**n overflows
     beyond about 1000 discordant pairs, which a large sweep's goal comparison reaches."""
+    b, c = int(b), int(c)  # numpy integers would overflow in 2**n
     n = b + c
     if n == 0:
         return 1.0
