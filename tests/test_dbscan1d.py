@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from threadpoolctl import threadpool_limits
 
+from sumo_bireach.planners import dbscan1d as dbscan1d_module
 from sumo_bireach.planners.dbscan1d import dbscan_1d, dbscan_1d_sklearn
 
 EPS = 0.2
@@ -377,3 +378,164 @@ def test_invalid_input():
         dbscan_1d(x, EPS, 5, np.ones(19))
     with pytest.raises(ValueError):
         dbscan_1d(np.zeros((4, 2)), EPS, 5)
+
+
+# ----------------------------------------------------------------- ascending fast path
+
+
+def _general_path(x, eps, min_samples) -> np.ndarray:
+    """dbscan_1d with the ascending fast path switched off (the pre-existing implementation)."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(dbscan1d_module, "_dbscan_ascending", lambda *args: None)
+        return dbscan_1d(x, eps, min_samples)
+
+
+def _fast_path(x, eps, min_samples):
+    """The fast path alone: labels, or None where it defers to the general path."""
+    x = np.asarray(x, dtype=np.float64)
+    assert x.size > 11 and np.all(x[1:] >= x[:-1])
+    return dbscan1d_module._dbscan_ascending(x, float(eps), float(min_samples))
+
+
+def _resampled(rng: np.random.Generator, n: int, kind: str) -> np.ndarray:
+    """Ascending samples with many exact duplicates, as resampling produces them."""
+    m = int(rng.integers(1, n + 1))
+    if kind == "continuous":  # bireach-like: two modes plus a uniform share, in [-8, 2]
+        pick = rng.random(m)
+        vals = np.where(pick < 0.45, rng.normal(-3.0, 0.4, m), rng.normal(0.5, 0.3, m))
+        vals = np.where(pick > 0.9, rng.uniform(-8.0, 2.0, m), np.clip(vals, -8.0, 2.0))
+    elif kind == "grid01":  # multiples of 0.1 (pairs exactly 0.2 apart, as float or not)
+        vals = rng.integers(-40, 11, m) * 0.1
+    elif kind == "grid02":
+        vals = rng.integers(-20, 6, m) * 0.2
+    elif kind == "round1":
+        vals = np.round(rng.uniform(-4.0, 2.0, m), 1)
+    elif kind == "sparse":  # gaps around eps: many small clusters and noise
+        vals = np.cumsum(rng.exponential(rng.uniform(0.05, 0.4), m)) - 4.0
+    else:
+        raise ValueError(kind)
+    return np.sort(vals[rng.integers(0, m, n)])
+
+
+def _near_ties(rng: np.random.Generator, n: int, eps: float) -> np.ndarray:
+    """Points a few dozen ulps (of max|x|) either side of x_k + eps, also at larger magnitudes.
+
+    With only a few such points, some inputs stay clear of the ulps the fast path cannot
+    certify (it then decides them, margin and all) and others do not (it defers).
+    """
+    scale = float(rng.choice([1.0, 1.0, 10.0, 1000.0, 1e6]))
+    vals = rng.uniform(-4.0, 2.0, max(1, n // 2)) * scale
+    n_near = int(rng.integers(1, 4))
+    base = rng.choice(vals, n_near)
+    if rng.random() < 0.3:
+        base = np.round(base / eps) * eps  # integer multiples of eps: the sum may be exact
+    near = base + eps
+    # steps of about an ulp of max|x|, the unit of the fast path's margin
+    ulp = np.spacing(np.abs(np.concatenate((vals, near))).max())
+    near = near + rng.integers(-40, 41, n_near) * ulp
+    vals = np.concatenate((vals, base, near, near, base + 2.0 * eps))
+    return np.sort(vals[rng.integers(0, vals.size, n)])
+
+
+def _exact_count(x: np.ndarray, i: int, eps: float) -> int:
+    """Neighbour count of x[i] under sklearn's KD-tree test (itself included)."""
+    return int(np.count_nonzero((x - x[i]) ** 2 <= eps * eps))
+
+
+def _random_min_samples(rng: np.random.Generator, x: np.ndarray, eps: float):
+    n = x.size
+    r = rng.random()
+    if r < 0.4:  # exactly a neighbour count (the >= boundary), as int, float, or just off it
+        c = _exact_count(x, int(rng.integers(n)), eps)
+        return [c, float(c), c + 0.5, c - 0.5, c + 1e-9][int(rng.integers(5))]
+    if r < 0.6:
+        return 0.05 * n  # bireach's min_fraction * N
+    if r < 0.8:
+        return float(rng.integers(1, max(2, n // 4)))
+    return float(rng.choice([0.3, 1.0, 2.0, 2.5, n, n + 0.5]))
+
+
+FAST_KINDS = ["continuous", "grid01", "grid02", "round1", "sparse", "near_ties"]
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize("kind", FAST_KINDS)
+def test_ascending_fast_path_matches_general_path_and_sklearn(kind):
+    rng = np.random.default_rng(300 + FAST_KINDS.index(kind))
+    decided = 0
+    for trial in range(400):
+        n = int(rng.integers(1, 3001)) if trial % 3 else int(rng.integers(1, 200))
+        eps = float(rng.choice([0.2, 0.2, 0.1, 0.05, 0.25, 0.3, 1.0]))
+        if kind == "near_ties":
+            x = _near_ties(rng, n, eps)
+        else:
+            x = _resampled(rng, n, kind)
+        ms = _random_min_samples(rng, x, eps)
+        got = dbscan_1d(x, eps, ms)
+        want = _general_path(x, eps, ms)
+        assert got.dtype == want.dtype == np.intp
+        assert np.array_equal(got, want), (kind, n, eps, ms)
+        if n > 11:
+            fast = _fast_path(x, eps, ms)
+            if fast is not None:
+                decided += 1
+                assert np.array_equal(fast, want), (kind, n, eps, ms)
+        if trial % 5 == 0:  # sklearn is the reference, but slow: a share of the cases
+            assert_same(x, eps, ms)
+    if kind in ("continuous", "sparse"):
+        assert decided > 300  # the fast path really decides these
+    else:
+        assert decided > 0
+
+
+@pytest.mark.unit
+def test_ascending_fast_path_on_bireach_input():
+    from sumo_bireach.planners.particles import resample, sample_actions
+
+    rng = np.random.default_rng(0)
+    a = sample_actions(rng, None, 2000, 0.3, 0.1, -8.0, 2.0)
+    for step in range(12):
+        w = np.exp(-((a - 0.5 + 0.3 * np.sin(step)) ** 2) / 2.0)
+        res = np.sort(a[resample(rng, w, 2000)])
+        assert np.unique(res).size < res.size  # duplicates, as in the planner
+        fast = _fast_path(res, 0.2, 0.05 * 2000)
+        assert fast is not None
+        assert np.array_equal(fast, _general_path(res, 0.2, 0.05 * 2000))
+        if step % 4 == 0:
+            assert np.array_equal(assert_same(res, 0.2, 100.0), fast)
+        a = sample_actions(rng, res, 2000, 0.3, 0.1, -8.0, 2.0)
+
+
+@pytest.mark.unit
+def test_ascending_fast_path_edge_cases():
+    rng = np.random.default_rng(21)
+    # one cluster, everything core; and min_samples above the largest count: all noise
+    x = np.sort(rng.uniform(0.4, 0.6, 500))
+    assert np.array_equal(_fast_path(x, EPS, 100.0), np.zeros(500, dtype=np.intp))
+    assert np.array_equal(_fast_path(x, EPS, 500.5), np.full(500, -1))
+    assert np.array_equal(_fast_path(x, EPS, float("nan")), _general_path(x, EPS, float("nan")))
+    # a border point between two clusters goes to the left one; gaps make noise
+    a, b, border, noise = _bridge(pad=True)
+    x = np.sort(np.array(a + border + b + noise))
+    assert np.array_equal(_fast_path(x, EPS, 4), assert_same(x, EPS, 4))
+    # more clusters than the loop takes, and magnitudes too large for the margin: deferred,
+    # still exact
+    x = np.repeat(np.arange(100) * 0.5, 3)
+    assert _fast_path(x, EPS, 2) is None
+    assert np.array_equal(assert_same(x, EPS, 2), np.repeat(np.arange(100), 3))
+    x = np.sort(rng.uniform(0.0, 1.0, 200)) * 1e15
+    assert _fast_path(x, EPS, 2) is None
+    assert_same(x, EPS, 2)
+    # -0.0 and 0.0 are equal values
+    x = np.array([-0.5] * 6 + [-0.0, 0.0] * 5 + [0.2] * 3)
+    assert_same(x, EPS, 5)
+    # non-finite input is rejected even when it looks ascending
+    for bad in (
+        np.r_[np.arange(20) * 0.1, np.inf],
+        np.r_[-np.inf, np.arange(20) * 0.1],
+        np.r_[np.arange(10) * 0.1, np.nan, np.arange(10, 20) * 0.1],
+        np.r_[np.arange(20) * 0.1, np.nan],
+        np.r_[np.nan, np.arange(20) * 0.1],
+    ):
+        with pytest.raises(ValueError, match="finite"):
+            dbscan_1d(bad, EPS, 3)

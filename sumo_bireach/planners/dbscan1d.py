@@ -49,6 +49,13 @@ pairwise-distances-reduction RadiusNeighbors), and how it is reproduced here
   adjacent to two clusters (possible in 1-D: it can sit between them) takes the
   smaller of their labels.
 
+* Ascending, unweighted input with n >= 12 (what bireach passes, once per step) takes a
+  shorter route (``_dbscan_ascending``): the ranges are computed on the n points directly
+  from one merge with ``x + eps - margin``, a guess that provably can only fall short and
+  is certified by the exact test at every range end; clusters are then contiguous spans.
+  Whenever a certificate fails (exact ties, e.g. on grid data) it hands over to the
+  general route, so the labels are the same either way.
+
 ``min_samples`` may be any real (e.g. ``100.0`` or ``0.05 * N``); sklearn's parameter
 validation only accepts integers, and ``dbscan_1d_sklearn`` skips that validation for
 non-integers, where ``DBSCAN.fit`` itself performs the same ``>=`` comparison.
@@ -56,6 +63,7 @@ non-integers, where ``DBSCAN.fit`` itself performs the same ``>=`` comparison.
 
 from __future__ import annotations
 
+import math
 import numbers
 
 import numpy as np
@@ -65,6 +73,19 @@ __all__ = ["dbscan_1d", "dbscan_1d_sklearn"]
 # sklearn's NearestNeighbors(algorithm="auto") uses brute force iff n_neighbors (5) >= n // 2.
 _BRUTE_MAX_N = 11
 _UNIT_ROUNDOFF = 2.0**-53
+_ARANGE = np.arange(0)  # shared read-only 0, 1, 2, ... (see _arange)
+# The ascending fast path labels clusters in a Python loop; beyond this many it defers.
+_MAX_LOOP_CLUSTERS = 64
+
+
+def _arange(k: int) -> np.ndarray:
+    """Read-only ``np.arange(k)`` (a view of a cached, grown-on-demand array)."""
+    global _ARANGE
+    if _ARANGE.shape[0] < k:
+        a = np.arange(max(k, 2 * _ARANGE.shape[0]))
+        a.flags.writeable = False
+        _ARANGE = a
+    return _ARANGE[:k]
 
 
 def _as_1d_float(x: np.ndarray) -> np.ndarray:
@@ -225,6 +246,84 @@ def _fix_upper_bounds(u: np.ndarray, hi: np.ndarray, r2: float, sub: np.ndarray)
     hi[sub] = h
 
 
+def _dbscan_ascending(x: np.ndarray, eps: float, min_samples: float) -> np.ndarray | None:
+    """Fast path for ascending, finite, unweighted ``x`` with n > 11 (bireach's call).
+
+    Works on the n points directly: duplicates get identical neighbourhood ranges, so they
+    need no special care.  Returns None, leaving the decision to the general path, when it
+    cannot certify its neighbourhood ranges -- a point within a few ulps (of max|x|) of a
+    range boundary (exact ties, e.g. grid data), or magnitudes too large relative to ``eps``
+    -- or when there are more than ``_MAX_LOOP_CLUSTERS`` clusters.
+    """
+    n = x.shape[0]
+    if not min_samples <= n:  # a neighbourhood holds at most n points (also catches NaN)
+        return np.full(n, -1, dtype=np.intp)
+    # Counts are integers: count >= min_samples iff count >= ceil(min_samples); every point
+    # counts itself, so min_samples <= 1 makes every point core.
+    min_count = math.ceil(max(min_samples, 1.0))
+
+    # hi[k] = one past the last j with (x_j - x_k)**2 <= eps**2.  Guess it as
+    # #{j : x_j < c_k} with c_k = fl(x_k + e), e slightly below eps so that the guess can only
+    # fall short: with M = max|x| and u = 2**-53, c_k - x_k <= e + u (M + eps) <= eps (real
+    # arithmetic) because delta >= u (M + 2 eps) covers the rounding of e and of c_k.  Every
+    # x_j in [x_k, c_k] then has fl(x_j - x_k) <= fl(c_k - x_k) <= eps (rounding is monotone),
+    # so it passes the exact test.  The test is monotone in x_j, so the guess is exact iff
+    # the first point it leaves out, x[hi[k]], fails the test -- checked below for all k
+    # (this also catches an x_j == c_k, which the tie order below leaves out).
+    big = max(-float(x[0]), float(x[-1])) + eps
+    if not (2.0**-900 < eps and big < 2.0**900):  # keep delta normal, sums finite
+        return None
+    delta = big * 2.0**-50
+    e = eps - delta
+    if not e > 0.0:  # |x| too large relative to eps for this margin
+        return None
+    buf = np.empty(2 * n + 1)  # [c_0 .. c_{n-1}, x_0 .. x_{n-1}, +inf]
+    np.add(x, e, out=buf[:n])
+    buf[n:-1] = x
+    buf[-1] = np.inf
+    xs = buf[n:]  # x followed by a sentinel that fails every test
+    # One stable sort merges the two ascending runs (cheaper than n binary searches); on ties
+    # c_k sorts before x_j.  rank[i] = position of buf[i] in the merged order, so
+    # rank[k] = k + #{j : x_j < c_k} and rank[n + j] = j + #{k : c_k <= x_j}.
+    rank = np.empty(2 * n, dtype=np.intp)
+    rank[np.argsort(buf[:-1], kind="stable")] = _arange(2 * n)
+    hi = rank[:n] - _arange(n)
+    # d[k] = fl(x[hi[k]] - x_k) >= 0 (c_k >= x_k); squaring is monotone on d >= 0, so the
+    # smallest d decides whether every d**2 exceeds eps**2.
+    d = xs[hi]
+    d -= x
+    d_min = float(d.min())
+    if not d_min * d_min > eps * eps:
+        # Some point just above c_k passes after all (exact ties, as on grid data; essentially
+        # never on bireach's continuous samples): let the general path decide.
+        return None
+    # By symmetry lo[j] = #{k : hi[k] <= j} = #{k : c_k <= x_j} = rank[n + j] - j, so the
+    # neighbour count of k (itself included) is hi[k] - lo[k] = rank[k] - rank[n + k].
+    core = np.flatnonzero(rank[:n] - rank[n:] >= min_count)  # positions of the core points
+    if core.size == 0:
+        return np.full(n, -1, dtype=np.intp)
+    # Consecutive core points c < c' are in one cluster iff they are neighbours, i.e.
+    # hi[c] > c' (and then so are all points between them); a cluster ends at each split.
+    h = hi[core]
+    split = np.flatnonzero(h[:-1] <= core[1:])
+    if split.size >= _MAX_LOOP_CLUSTERS:  # many tiny clusters: the vectorised path is faster
+        return None
+    # Cluster i spans [lo of its first core, hi of its last core): every point in there is
+    # within eps of one of its core points (neighbourhoods are intervals), and no other
+    # point is.  Clusters are numbered left to right (sklearn meets their cores in index
+    # order); where two spans overlap, the border points there keep the left (smaller)
+    # label, as in sklearn, so span i + 1 starts no earlier than span i ends.
+    firsts = [int(core[0]), *core[split + 1].tolist()]
+    ends = [*h[split].tolist(), int(h[-1])]
+    labels = np.full(n, -1, dtype=np.intp)
+    end = 0
+    for label, (first, stop) in enumerate(zip(firsts, ends, strict=True)):
+        lo_first = int(rank[n + first]) - first
+        labels[max(lo_first, end) : stop] = label
+        end = stop
+    return labels
+
+
 def dbscan_1d(
     x: np.ndarray,
     eps: float,
@@ -242,12 +341,25 @@ def dbscan_1d(
     x = _as_1d_float(x)
     n = x.shape[0]
     eps = float(eps)
-    if not eps > 0.0 or not np.isfinite(eps):
+    if not eps > 0.0 or not math.isfinite(eps):
         raise ValueError(f"eps must be a positive finite float, got {eps}")
     min_samples = float(min_samples)
     w = _as_weights(sample_weight, n)
     if n == 0:
         return np.empty(0, dtype=np.intp)
+    # Ascending (bireach's resampled actions) and unweighted: try the fast path.  NaN fails
+    # every comparison, so a NaN anywhere fails the ascending test; sorted data is finite iff
+    # its two ends are.  Non-finite input goes on to the check below.
+    if (
+        w is None
+        and n > _BRUTE_MAX_N
+        and (x[1:] >= x[:-1]).all()
+        and math.isfinite(x[0])
+        and math.isfinite(x[-1])
+    ):
+        labels = _dbscan_ascending(x, eps, min_samples)
+        if labels is not None:
+            return labels
     if not np.isfinite(x).all():
         raise ValueError("x must be finite")
     if n <= _BRUTE_MAX_N:
