@@ -263,6 +263,213 @@ def test_segments_from_geometry_rings():
     )
 
 
+# --- bit-for-bit oracle of the fast engine ---------------------------------------------------
+
+
+def _reference_visibility(sensor, static, corners, range_m=R, n_bins=1440):
+    """The plain formulation compute_visibility was optimised from: (radius, owner, observed).
+
+    compute_visibility must reproduce it bit for bit (same IEEE operations, minima rearranged).
+    """
+    width = 2.0 * np.pi / n_bins
+    k_all = np.arange(2 * n_bins) % n_bins
+    theta = -np.pi + k_all * (2.0 * np.pi / n_bins)
+    cos, sin = np.cos(theta), np.sin(theta)
+    sensor = np.array(sensor, dtype=float).reshape(2)
+    static = np.asarray(static, dtype=float).reshape(-1, 4)
+    corners = np.asarray(corners, dtype=float).reshape(-1, 4, 2)
+    n_veh = len(corners)
+    offset = np.array([[sensor[0]], [sensor[1]], [sensor[0]], [sensor[1]]])
+    veh = np.concatenate([corners, corners[:, [1, 2, 3, 0]]], axis=2).reshape(-1, 4)
+    rows = np.concatenate([static.T, veh.T], axis=1) - offset
+
+    def clip_t(ax, ay, ex, ey):
+        ee = ex * ex + ey * ey
+        t_line = -(ax * ex + ay * ey) / np.where(ee > 0.0, ee, 1.0)
+        return t_line, np.minimum(np.maximum(t_line, 0.0), 1.0)
+
+    ax, ay, bx, by = rows
+    _, t = clip_t(ax, ay, bx - ax, by - ay)
+    cx, cy = ax + t * (bx - ax), ay + t * (by - ay)
+    keep = cx * cx + cy * cy < range_m * range_m
+    ax, ay, bx, by = (row[keep] for row in rows)
+    n_static = int(np.count_nonzero(keep[: len(static)]))
+    edge_owner = np.repeat(np.arange(n_veh), 4)[keep[len(static) :]]
+    owner = np.full(n_bins, -1, dtype=np.intp)
+    observed = np.zeros(n_veh, dtype=bool)
+    radius = np.full(n_bins, float(range_m))
+    n_seg = len(ax)
+    if n_seg:
+        ex, ey = bx - ax, by - ay
+        t_line, t_seg = clip_t(ax, ay, ex, ey)
+        fx, fy = ax + t_line * ex, ay + t_line * ey
+        cx, cy = ax + t_seg * ex, ay + t_seg * ey
+        d_perp = np.hypot(fx, fy)
+        d_a, d_b, d_min = np.hypot(ax, ay), np.hypot(bx, by), np.hypot(cx, cy)
+        alpha, beta = np.arctan2(ay, ax), np.arctan2(by, bx)
+        dtheta = (beta - alpha + np.pi) % (2.0 * np.pi) - np.pi
+        lo = np.where(dtheta >= 0.0, alpha, beta)
+        span = np.abs(dtheta)
+        k_first = np.ceil((lo + np.pi) / width).astype(np.intp)
+        n_edges = np.floor((lo + span + np.pi) / width).astype(np.intp) - k_first + 1
+        n_edges = np.maximum(n_edges, 0)
+        safe = np.where(d_perp > 0.0, d_perp, 1.0)
+        num, gx, gy = d_perp, fx / safe, fy / safe
+        degenerate = d_perp <= 1e-6 * np.maximum(d_a, d_b)
+        mid = lo + 0.5 * span
+        num = np.where(degenerate, d_min * np.cos(0.5 * span), num)
+        gx = np.where(degenerate, np.cos(mid), gx)
+        gy = np.where(degenerate, np.sin(mid), gy)
+        point_angle = np.concatenate([alpha, beta, np.arctan2(cy, cx)])
+        point_bin = np.floor((point_angle + np.pi) / width).astype(np.intp) % n_bins
+        point_dist = np.concatenate([d_a, d_b, d_min])
+
+        start = np.cumsum(n_edges) - n_edges
+        k = np.arange(int(n_edges.sum())) + np.repeat(k_first - start, n_edges)
+        edge_dist = np.repeat(num, n_edges) / (
+            cos[k] * np.repeat(gx, n_edges) + sin[k] * np.repeat(gy, n_edges)
+        )
+        edge_min = np.full(2 * n_bins, np.inf)
+        np.minimum.at(edge_min, k, edge_dist)
+        edge_min = np.minimum(edge_min[:n_bins], edge_min[n_bins:])
+        np.minimum.at(radius, point_bin, point_dist)
+        np.minimum(radius, edge_min, out=radius)
+        np.minimum(radius[:-1], edge_min[1:], out=radius[:-1])
+        radius[-1] = min(radius[-1], edge_min[0])
+        if len(edge_owner):
+            tail = int(start[n_static]) if n_static < n_seg else len(k)
+            v_k = k[tail:] % n_bins
+            v_dist = edge_dist[tail:]
+            v_owner = np.repeat(edge_owner, n_edges[n_static:])
+            bins, dists, owners = [v_k, (v_k - 1) % n_bins], [v_dist, v_dist], [v_owner, v_owner]
+            for part in range(3):
+                sl = slice(part * n_seg + n_static, (part + 1) * n_seg)
+                bins.append(point_bin[sl])
+                dists.append(point_dist[sl])
+                owners.append(edge_owner)
+            bins, dists, owners = map(np.concatenate, (bins, dists, owners))
+            wins = (dists <= radius[bins]) & (dists < range_m)
+            owner[bins[wins]] = owners[wins]
+            observed[owners[wins]] = True
+    return np.maximum(radius, 1e-6), owner, tuple(bool(o) for o in observed)
+
+
+def _assert_matches_reference(sensor, static, corners, range_m=R, n_bins=1440):
+    static_before = np.array(static, dtype=float, copy=True)
+    vis = compute_visibility(sensor, static, corners, range_m, n_bins)
+    radius, owner, observed = _reference_visibility(sensor, static, corners, range_m, n_bins)
+    np.testing.assert_array_equal(vis.radius_m.view(np.int64), radius.view(np.int64))
+    np.testing.assert_array_equal(vis.owner, owner)
+    assert vis.observed == observed
+    assert np.all(vis.radius_m[vis.owner >= 0] < range_m)  # a bin limited by R is not owned
+    np.testing.assert_array_equal(np.asarray(static, dtype=float), static_before)
+    return vis
+
+
+def _oracle_layouts(rng):
+    """Random segment sets around a sensor, with the cases the fast paths must get right."""
+    for i in range(240):
+        kind = i % 8
+        sensor = np.round(rng.uniform(-3, 3, 2)) if kind == 7 else rng.uniform(-3, 3, 2)
+        n = int(rng.integers(0, 60))
+        ang = rng.uniform(-np.pi, np.pi, n)
+        u = np.c_[np.cos(ang), np.sin(ang)]
+        r1, r2 = rng.uniform(0, 60, (2, n, 1))
+        if kind == 0:  # random segments
+            segs = rng.uniform(-70, 70, (n, 4)) + np.tile(sensor, 2)
+        elif kind == 1:  # radial
+            segs = np.c_[sensor + u * r1, sensor + u * r2]
+        elif kind == 2:  # through the sensor, some exactly
+            segs = np.c_[sensor + u * r1, sensor - u * r2]
+            segs[::3] = np.c_[sensor + u[::3] * 5.0, sensor - u[::3] * 5.0]
+        elif kind == 3:  # zero length, a third at the sensor
+            p = rng.uniform(-60, 60, (n, 2)) + sensor
+            p[::3] = sensor
+            segs = np.c_[p, p]
+        elif kind == 4:  # across the -x axis (atan2 = +-pi), endpoints on it (+0.0 and -0.0)
+            x = -rng.uniform(0, 60, n)
+            y1, y2 = rng.uniform(0, 30, n), -rng.uniform(0, 30, n)
+            y1[::4], y2[1::4] = 0.0, -0.0
+            segs = np.c_[x, y1, x + rng.normal(0, 2, n), y2] + np.tile(sensor, 2)
+        elif kind == 5:  # crossing the range circle
+            tangent = np.c_[-u[:, 1], u[:, 0]] * rng.uniform(0, 20, (n, 1))
+            at = sensor + u * (R + rng.normal(0, 0.5, (n, 1)))
+            segs = np.c_[at + tangent, at - tangent]
+        elif kind == 6:  # tiny, next to the sensor
+            segs = rng.normal(0, 1e-3, (n, 4)) + np.tile(sensor, 2)
+        else:  # integer grid: endpoints on bin edges for small B
+            segs = np.round(rng.uniform(-55, 55, (n, 4)))
+        m = int(rng.integers(0, 6))
+        centres = sensor + rng.uniform(-60, 60, (m, 2))
+        if kind == 5:  # straddling the range
+            centres = sensor + R * np.c_[np.cos(ang[:m]), np.sin(ang[:m])] if m <= n else centres
+        cars = rectangle_corners(
+            centres, rng.uniform(-np.pi, np.pi, m), rng.uniform(1, 12, m), rng.uniform(0.5, 3, m)
+        ).reshape(m, 4, 2)
+        if m >= 2 and kind in (0, 7):  # an exact duplicate nearby: ties between vehicles
+            cars[0] = rectangle_corners(
+                sensor + rng.uniform(-20, 20, 2), ang[0] if n else 0.0, 4.5, 1.8
+            )
+            cars[1] = cars[0]
+        if m and kind == 6:  # the sensor inside a vehicle
+            cars[0] = rectangle_corners(sensor, 0.3, 4.0, 2.0)
+        range_m = (R, 20.0, 1e-3, 75)[i % 4] if i % 5 == 0 else R
+        n_bins = (1440, 90, 3, 4, 1441)[i % 5] if i % 3 == 0 else 1440
+        yield sensor, segs, cars, range_m, n_bins
+
+
+def test_matches_reference_formulation_bit_for_bit():
+    rng = np.random.default_rng(11)
+    n_owned = n_tied = 0
+    for sensor, segs, cars, range_m, n_bins in _oracle_layouts(rng):
+        vis = _assert_matches_reference(sensor, segs, cars, range_m, n_bins)
+        n_owned += bool((vis.owner >= 0).any())
+        n_tied += len(cars) >= 2 and bool(np.all(cars[1] == cars[0])) and vis.observed[0]
+    assert n_owned > 50 and n_tied > 10
+    # Layouts from the other tests: buildings and cars, and input types other than arrays.
+    for _ in range(10):
+        sensor, buildings, cars = _random_layout(rng)
+        segs = segments_from_geometry(shapely.MultiPolygon(buildings))
+        _assert_matches_reference(sensor, segs, cars)
+        _assert_matches_reference(tuple(sensor), segs.tolist(), cars.tolist(), 50, 720)
+
+
+def test_bin_edge_and_seam_cases_match_reference():
+    # A vehicle corner and segment endpoints exactly at atan2 = +pi (bin 0's start, the last
+    # bin position B) and at -pi; segments ending exactly on bin edges (B = 4 and 8).
+    car = np.array([[[-10.0, 0.0], [-10.0, -2.0], [-14.0, -2.0], [-14.0, 0.0]]])
+    segs = np.array([[-20.0, 0.0, -20.0, 5.0], [-20.0, -0.0, -25.0, -5.0], [3.0, 0.0, 0.0, 3.0]])
+    for n_bins in (4, 8, 1440):
+        vis = _assert_matches_reference([0.0, 0.0], segs, car, R, n_bins)
+        assert vis.observed == (True,)
+        _assert_matches_reference([0.0, 0.0], segs, np.concatenate([car, car]), R, n_bins)
+        # Alone, a segment from exactly -pi limits the last bin only through that edge.
+        for seg in segs[:2]:
+            vis = _assert_matches_reference([0.0, 0.0], seg[None], NO_VEHICLES, R, n_bins)
+            assert vis.radius_m[-1] == pytest.approx(20.0) and vis.radius_m[0] < R
+    # A vehicle touching the range circle from outside (nearest corner exactly at R) is unseen;
+    # one reaching into it with a corner exactly at R owns no bin there.
+    touching = np.array([[[R, 0.0], [R + 4.0, 0.0], [R + 4.0, 2.0], [R, 2.0]]])
+    h = np.linspace(0.0, 2.0 * np.pi, 16, endpoint=False)[6]
+    u, v = np.array([np.cos(h), np.sin(h)]), np.array([-np.sin(h), np.cos(h)])
+    p = np.array([0.0, R])
+    reaching = np.array([[p, p + 4.0 * u, p + 4.0 * u + 2.0 * v, p + 2.0 * v]])
+    for n_bins in (8, 1440):
+        vis = _assert_matches_reference([0.0, 0.0], NO_SEGMENTS, touching, R, n_bins)
+        assert vis.observed == (False,) and np.all(vis.owner == -1)
+        vis = _assert_matches_reference([0.0, 0.0], NO_SEGMENTS, reaching, R, n_bins)
+        assert vis.observed == (True,)
+
+
+def test_many_edges_and_table_sizes_match_reference():
+    # Enough edge terms to outgrow the cached index ramp, and alternating table sizes.
+    circle = shapely.Point(0, 0).buffer(20.0, quad_segs=16).exterior.buffer(1.0)
+    segs = segments_from_geometry(circle)
+    for n_bins in (40000, 1440, 90, 40000):
+        for range_m in (R, 30.0):
+            _assert_matches_reference([0.5, -0.25], segs, _car(5, 0)[None], range_m, n_bins)
+
+
 # --- footprints -------------------------------------------------------------------------------
 
 

@@ -33,11 +33,6 @@ def _bin_edges(n_bins: int) -> tuple[np.ndarray, np.ndarray]:
     return cos, sin
 
 
-def _wrap(angle: np.ndarray) -> np.ndarray:
-    """Angle wrapped into [-pi, pi)."""
-    return (angle + np.pi) % _TWO_PI - np.pi
-
-
 @dataclass(frozen=True, eq=False)
 class Visibility:
     """Observable region of one sensor at one instant.
@@ -137,59 +132,55 @@ def segments_from_geometry(geom: shapely.Geometry, tolerance_m: float = 0.0) -> 
     return segs[np.any(segs[:, :2] != segs[:, 2:], axis=1)]
 
 
-def _segment_terms(rows: list[np.ndarray], n_bins: int) -> tuple[np.ndarray, ...]:
-    """Per-segment terms of the bin minima, the sensor at the origin.
+@lru_cache(maxsize=8)
+def _edge_table(n_bins: int) -> np.ndarray:
+    """Rows cos, sin of _bin_edges (2, 2B), to gather both at once."""
+    table = np.stack(_bin_edges(n_bins))
+    table.setflags(write=False)
+    return table
 
-    The minimum of a segment's hit distance over (its span intersect a bin) lies at a bin edge
-    inside the span, at a segment endpoint, or at the perpendicular foot. So each bin's radius
-    is the minimum of the two edge values and the point values that fall in it.
 
-    Args:
-        rows: segment coordinates x1, y1, x2, y2 relative to the sensor, each (S,), m.
-        n_bins: number of bins B.
+@lru_cache(maxsize=16)
+def _filled(n: int, value: float, dtype: type) -> np.ndarray:
+    """A read-only array of n copies of value, to copy from (faster than np.full)."""
+    arr = np.full(n, value, dtype=dtype)
+    arr.setflags(write=False)
+    return arr
 
-    Returns:
-        (k_first, n_edges, num, gx, gy, point_bin, point_dist): the segment covers unwrapped
-        edges k_first .. k_first + n_edges - 1, where its hit distance is
-        num / (cos(theta_k) gx + sin(theta_k) gy); and 3 S point terms (endpoints, closest
-        point) as bin index and distance (m).
-    """
-    ax, ay, bx, by = rows
-    ex, ey = bx - ax, by - ay
-    ee = ex * ex + ey * ey
-    t_line = -(ax * ex + ay * ey) / np.where(ee > 0.0, ee, 1.0)
-    t_seg = np.minimum(np.maximum(t_line, 0.0), 1.0)
-    # Foot of the perpendicular on the supporting line, and the segment's closest point.
-    fx, fy = ax + t_line * ex, ay + t_line * ey
-    cx, cy = ax + t_seg * ex, ay + t_seg * ey
-    d_perp = np.hypot(fx, fy)
-    d_a, d_b, d_min = np.hypot(ax, ay), np.hypot(bx, by), np.hypot(cx, cy)
-    alpha, beta = np.arctan2(ay, ax), np.arctan2(by, bx)
-    dtheta = _wrap(beta - alpha)
-    # The shorter arc [lo, hi] between the endpoints; hi may exceed pi (edges are unwrapped).
-    lo = np.where(dtheta >= 0.0, alpha, beta)
-    span = np.abs(dtheta)
-    width = _TWO_PI / n_bins
-    k_first = np.ceil((lo + np.pi) / width).astype(np.intp)
-    n_edges = np.floor((lo + span + np.pi) / width).astype(np.intp) - k_first + 1
-    n_edges = np.maximum(n_edges, 0)
 
-    # Hit distance along direction u: d_perp / (u . f_hat).
-    safe = np.where(d_perp > 0.0, d_perp, 1.0)
-    num, gx, gy = d_perp, fx / safe, fy / safe
-    degenerate = d_perp <= _DEGENERATE_REL * np.maximum(d_a, d_b)
-    if degenerate.any():
-        # Radial or through the sensor: d_min cos(span/2) / cos(theta - mid) <= d_min over
-        # the span (cos(theta - mid) >= cos(span/2)), conservative and well-conditioned.
-        mid = lo + 0.5 * span
-        num = np.where(degenerate, d_min * np.cos(0.5 * span), num)
-        gx = np.where(degenerate, np.cos(mid), gx)
-        gy = np.where(degenerate, np.sin(mid), gy)
+@lru_cache(maxsize=8)
+def _bin_of(n_bins: int) -> np.ndarray:
+    """Bin of each unwrapped index k in [0, 2B), k mod B; index -1 (the last) gives B - 1."""
+    table = np.arange(2 * n_bins, dtype=np.intp) % n_bins
+    table.setflags(write=False)
+    return table
 
-    point_angle = np.concatenate([alpha, beta, np.arctan2(cy, cx)])
-    point_bin = np.floor((point_angle + np.pi) / width).astype(np.intp) % n_bins
-    point_dist = np.concatenate([d_a, d_b, d_min])
-    return k_first, n_edges, num, gx, gy, point_bin, point_dist
+
+@lru_cache(maxsize=16)
+def _edge_vehicle(n_edges: int) -> np.ndarray:
+    """Vehicle index of each of the 4 M vehicle edges, i // 4."""
+    table = np.arange(n_edges, dtype=np.intp) >> 2
+    table.setflags(write=False)
+    return table
+
+
+_RAMP = np.arange(0, dtype=np.intp)
+
+
+def _ramp(n: int) -> np.ndarray:
+    """A read-only view of arange(n) (intp), from a cached array grown on demand."""
+    global _RAMP
+    if len(_RAMP) < n:
+        ramp = np.arange(max(n, 2 * len(_RAMP), 1 << 14), dtype=np.intp)
+        ramp.setflags(write=False)
+        _RAMP = ramp
+    return _RAMP[:n]
+
+
+# Work array z (6, 2, S): x and y of the vectors e = b - a, then of the points a, b (segment
+# ends), c (closest point) and f (foot of the perpendicular), all relative to the sensor; the
+# last pair holds (t_seg, t_line), the parameters of c and f along e.
+_E, _A, _B, _C, _F, _T = range(6)
 
 
 def compute_visibility(
@@ -201,6 +192,11 @@ def compute_visibility(
 ) -> Visibility:
     """Observable region of a 360° sensor among static edges and vehicle rectangles.
 
+    Each bin's radius is the minimum over the occluder edges within range of their terms: the
+    minimum of an edge's hit distance over (its span intersect a bin) lies at a bin edge inside
+    the span, at an endpoint, or at the edge's closest point, so a bin's radius is the minimum
+    of the two bin-edge values and the point values that fall in it.
+
     Args:
         sensor_xy: sensor position (2,), m.
         static_segments: occluder edges [x1, y1, x2, y2], shape (K, 4), m.
@@ -211,6 +207,10 @@ def compute_visibility(
     Returns:
         The Visibility; `observed[j]` says whether vehicle j limits some bin within R.
     """
+    # This runs once per simulation step, so it is written as few numpy calls as possible on
+    # stacked arrays. Every float is computed by the same IEEE operations on the same operands
+    # as in the plain formulation it replaced (tests/test_visibility.py keeps that as a
+    # bit-for-bit oracle); only exact steps (minima, floor of a number >= 0) are rearranged.
     if not range_m > 0.0:
         raise ValueError(f"range_m must be positive, got {range_m}")
     if int(n_bins) != n_bins or n_bins < 3:
@@ -219,66 +219,46 @@ def compute_visibility(
     sensor = np.array(sensor_xy, dtype=float).reshape(2)  # a copy: it is frozen below
     static = np.asarray(static_segments, dtype=float).reshape(-1, 4)
     corners = np.asarray(vehicle_corners, dtype=float).reshape(-1, 4, 2)
-    n_veh = len(corners)
+    n_veh, n_stat = len(corners), len(static)
+    n_all = n_stat + 4 * n_veh
 
-    # One pass over static and vehicle edges, as rows x1, y1, x2, y2 relative to the sensor;
-    # vehicle edges go last so their terms are the tails.
-    offset = np.array([[sensor[0]], [sensor[1]], [sensor[0]], [sensor[1]]])
-    veh = np.concatenate([corners, corners[:, [1, 2, 3, 0]]], axis=2).reshape(-1, 4)
-    rows = np.concatenate([static.T, veh.T], axis=1) - offset
-    near_sq = _min_distance_sq(rows)
-    keep = near_sq < range_m * range_m
-    rows = [row[keep] for row in rows]
-    n_static = int(np.count_nonzero(keep[: len(static)]))
-    edge_owner = np.repeat(np.arange(n_veh), 4)[keep[len(static) :]]
+    # Segments a -> b, static then vehicle edges (corner i to i + 1), so vehicle terms are last.
+    z = np.empty((6, 2, n_all))
+    s_col = sensor[:, None]
+    np.subtract(static.T.reshape(2, 2, n_stat), s_col, out=z[_A : _B + 1, :, :n_stat])
+    if n_veh:
+        veh_a = z[_A, :, n_stat:].reshape(2, n_veh, 4)
+        veh_b = z[_B, :, n_stat:].reshape(2, n_veh, 4)
+        np.subtract(corners.transpose(2, 0, 1), s_col[:, :, None], out=veh_a)
+        veh_b[:, :, :3] = veh_a[:, :, 1:]
+        veh_b[:, :, 3] = veh_a[:, :, 0]
+    e, a, t = z[_E], z[_A], z[_T]
+    np.subtract(z[_B], a, out=e)
+    prod = z[_E : _A + 1] * e  # e.e and a.e, per coordinate
+    ee_dot = prod[:, 0] + prod[:, 1]
+    ee, t_seg, t_line = ee_dot[0], t[0], t[1]
+    np.negative(ee_dot[1], out=t_line)
+    # Where ee is not > 0 this leaves t_line as it is, which is t_line / 1.0 exactly.
+    np.divide(t_line, ee, out=t_line, where=ee > 0.0)
+    np.maximum(t_line, 0.0, out=t_seg)
+    np.minimum(t_seg, 1.0, out=t_seg)
+    cf = z[_C : _F + 1]
+    np.multiply(t[:, None], e, out=cf)  # c = a + t_seg e, f = a + t_line e
+    np.add(a, cf, out=cf)
+    near = z[_C] * z[_C]
+    keep = near[0] + near[1] < range_m * range_m
+    n_static = int(np.count_nonzero(keep[:n_stat]))
+    n_seg = n_static + int(np.count_nonzero(keep[n_stat:]))
 
-    owner = np.full(n_bins, -1, dtype=np.intp)
+    owner = _filled(n_bins, -1, np.intp).copy()
     observed = np.zeros(n_veh, dtype=bool)
-    radius = np.full(n_bins, float(range_m))
-    n_seg = len(rows[0])
     if n_seg:
-        k_first, n_edges, num, gx, gy, point_bin, point_dist = _segment_terms(rows, n_bins)
-        start = np.cumsum(n_edges) - n_edges
-        k = np.arange(int(n_edges.sum())) + np.repeat(k_first - start, n_edges)
-        cos, sin = _bin_edges(n_bins)
-        edge_dist = np.repeat(num, n_edges) / (
-            cos[k] * np.repeat(gx, n_edges) + sin[k] * np.repeat(gy, n_edges)
+        radius = _radius_and_owner(
+            z[_A : _F + 1, :, keep], n_static, keep[n_stat:], range_m, n_bins, owner, observed
         )
-        edge_min = np.full(2 * n_bins, np.inf)
-        np.minimum.at(edge_min, k, edge_dist)
-        edge_min = np.minimum(edge_min[:n_bins], edge_min[n_bins:])
-        np.minimum.at(radius, point_bin, point_dist)
-        # Bin i is bounded by edges i and i + 1.
-        np.minimum(radius, edge_min, out=radius)
-        np.minimum(radius[:-1], edge_min[1:], out=radius[:-1])
-        radius[-1] = min(radius[-1], edge_min[0])
-
-        if len(edge_owner):
-            # A vehicle owns a bin when one of its terms attains the bin's minimum: that point of
-            # its footprint is then seen.
-            tail = int(start[n_static]) if n_static < n_seg else len(k)
-            v_k = k[tail:] % n_bins
-            v_dist = edge_dist[tail:]
-            v_owner = np.repeat(edge_owner, n_edges[n_static:])
-            bins = [v_k, (v_k - 1) % n_bins]
-            dists = [v_dist, v_dist]
-            owners = [v_owner, v_owner]
-            for part in range(3):
-                sl = slice(part * n_seg + n_static, (part + 1) * n_seg)
-                bins.append(point_bin[sl])
-                dists.append(point_dist[sl])
-                owners.append(edge_owner)
-            bins, dists, owners = (
-                np.concatenate(bins),
-                np.concatenate(dists),
-                np.concatenate(owners),
-            )
-            wins = (dists <= radius[bins]) & (dists < range_m)
-            owner[bins[wins]] = owners[wins]
-            # A winning term is < R, so an observed vehicle's nearest point is within range.
-            observed[owners[wins]] = True
-
-    radius = np.maximum(radius, _MIN_RADIUS_M)
+        np.maximum(radius, _MIN_RADIUS_M, out=radius)
+    else:
+        radius = np.maximum(_filled(n_bins, float(range_m), np.float64), _MIN_RADIUS_M)
     for arr in (sensor, radius, owner):
         arr.setflags(write=False)
     return Visibility(
@@ -287,16 +267,108 @@ def compute_visibility(
         n_bins=n_bins,
         radius_m=radius,
         owner=owner,
-        observed=tuple(bool(o) for o in observed),
+        observed=tuple(observed.tolist()),
     )
 
 
-def _min_distance_sq(rows: np.ndarray) -> np.ndarray:
-    """Squared distance from the origin to segments given as rows x1, y1, x2, y2, m^2."""
-    ax, ay, bx, by = rows
-    ex, ey = bx - ax, by - ay
-    ee = ex * ex + ey * ey
-    t = -(ax * ex + ay * ey) / np.where(ee > 0.0, ee, 1.0)
-    t = np.minimum(np.maximum(t, 0.0), 1.0)
-    cx, cy = ax + t * ex, ay + t * ey
-    return cx * cx + cy * cy
+def _radius_and_owner(
+    pts: np.ndarray,
+    n_static: int,
+    veh_keep: np.ndarray,
+    range_m: float,
+    n_bins: int,
+    owner: np.ndarray,
+    observed: np.ndarray,
+) -> np.ndarray:
+    """Bin radii (B,) before the 1e-6 floor, the sensor at the origin; fills owner, observed.
+
+    Args:
+        pts: points a, b, c, f (4, 2, S) of the S > 0 segments within range (see z above);
+            the first n_static are static edges, the rest vehicle edges.
+        n_static: number of static segments in pts.
+        veh_keep: which of the 4 M vehicle edges are in pts.
+        range_m: sensor range R, m.
+        n_bins: number of bins B.
+        owner: (B,) -1, overwritten with the vehicle owning a bin.
+        observed: (M,) False, set where a vehicle owns some bin.
+    """
+    n_seg = pts.shape[2]
+    # Per segment: rows d_a, d_b, d_min (distances of a, b, c), then the edge-term factors num,
+    # gx, gy (the hit distance along u is num / (u . g)) and, as intp, the offset of its edges'
+    # unwrapped indices k from their positions in the expanded arrays.
+    seg = np.empty((7, n_seg))
+    d_perp = seg[3]
+    np.hypot(pts[:, 0], pts[:, 1], out=seg[0:4])
+    # Angles alpha, beta, gamma of a, b, c; then lo and hi of the shorter arc from a to b.
+    ang = np.empty((5, n_seg))
+    np.arctan2(pts[0:3, 1], pts[0:3, 0], out=ang[0:3])
+    dtheta = ang[1] - ang[0]  # wrapped into [-pi, pi)
+    dtheta += np.pi
+    dtheta %= _TWO_PI
+    dtheta -= np.pi
+    lo = ang[3]
+    lo[...] = ang[1]
+    np.copyto(lo, ang[0], where=dtheta >= 0.0)
+    span = np.abs(dtheta, out=dtheta)
+    np.add(lo, span, out=ang[4])  # hi may exceed pi: edges are unwrapped
+    # g = f / d_perp. d_perp is finite or +inf here (the coordinates of segments within range
+    # are finite); where it is 0, g is left unset: the segment is degenerate, g is set below.
+    np.divide(pts[3], d_perp, out=seg[4:6], where=d_perp > 0.0)
+    degenerate = d_perp <= _DEGENERATE_REL * np.maximum(seg[0], seg[1])
+    if np.count_nonzero(degenerate):
+        # Radial or through the sensor: d_min cos(span/2) / cos(theta - mid) <= d_min over
+        # the span (cos(theta - mid) >= cos(span/2)), conservative and well-conditioned.
+        mid = lo + 0.5 * span
+        seg[3] = np.where(degenerate, seg[2] * np.cos(0.5 * span), d_perp)
+        seg[4] = np.where(degenerate, np.cos(mid), seg[4])
+        seg[5] = np.where(degenerate, np.sin(mid), seg[5])
+    # Bin positions (angle + pi) / width >= 0 (atan2 >= -pi), so truncation is floor: point
+    # bins in [0, B] (B: atan2 = +pi, bin 0's start), the first edge ceil(lo), the last hi.
+    ang += np.pi
+    ang /= _TWO_PI / n_bins
+    np.ceil(lo, out=lo)
+    pos = ang.astype(np.intp)
+    point_bin, k_first, k_end = pos[0:3], pos[3], pos[4]
+    k_end += 1  # k_first + n_edges, n_edges >= 0 as hi >= lo
+    n_edges = k_end - k_first
+    end = np.add.accumulate(n_edges)
+    np.subtract(k_end, end, out=seg[6].view(np.intp))  # k - j for the edges j of a segment
+    rep = np.repeat(seg[3:7], n_edges, axis=1)
+    k = _ramp(int(end[-1])) + rep[3].view(np.intp)
+    # Edge term: num / (cos(theta_k) gx + sin(theta_k) gy).
+    prod = _edge_table(n_bins).take(k, axis=1)
+    prod *= rep[1:3]
+    edge_dist = prod[0]
+    edge_dist += prod[1]
+    np.divide(rep[0], edge_dist, out=edge_dist)
+
+    # Minima (R at most): per unwrapped edge k in [0, 2B], edge 2B being edge 0 (and k + B the
+    # same ray as k); per pair k, k + 1, which bound bin k mod B; with the points; then fold.
+    edge_min = _filled(2 * n_bins + 1, float(range_m), np.float64).copy()
+    np.minimum.at(edge_min, k, edge_dist)
+    edge_min[-1] = edge_min[0]
+    pair_min = np.minimum(edge_min[:-1], edge_min[1:])
+    np.minimum.at(pair_min, point_bin, seg[0:3])
+    radius = np.minimum(pair_min[:n_bins], pair_min[n_bins:])
+
+    if n_static < n_seg:
+        # A vehicle owns a bin when one of its terms attains the bin's minimum: that point of
+        # its footprint is then seen. Terms in order: edges as the start of bin k, as the end of
+        # bin k - 1, then endpoints a, b and closest points c; the last winner owns the bin.
+        edge_owner = _edge_vehicle(len(veh_keep))[veh_keep]
+        tail = int(end[n_static - 1]) if n_static else 0
+        v_k = k[tail:]
+        v_dist = edge_dist[tail:]
+        v_owner = np.repeat(edge_owner, n_edges[n_static:])
+        # Unwrapped bins in [-1, 2B): they index the radius twice over (-1 is the last bin).
+        bins = np.concatenate((v_k, v_k - 1, point_bin[:, n_static:]), axis=None)
+        dists = np.concatenate((v_dist, v_dist, seg[0:3, n_static:]), axis=None)
+        owners = np.concatenate((v_owner, v_owner, edge_owner, edge_owner, edge_owner))
+        wins = dists <= np.concatenate((radius, radius))[bins]
+        wins &= dists < range_m
+        wins = wins.nonzero()[0]
+        owners = owners.take(wins)
+        owner[_bin_of(n_bins).take(bins.take(wins))] = owners
+        # A winning term is < R, so an observed vehicle's nearest point is within range.
+        observed[owners] = True
+    return radius
