@@ -37,8 +37,15 @@ def _overlap_mask(path_s: np.ndarray, mover: Movement, length: float, width: flo
                   corridor: shapely.Geometry) -> np.ndarray:
     xy, hd = mover.path.vehicle_pose(path_s, length)
     corners = rectangle_corners(xy, hd, length, width)
-    polys = shapely.polygons(corners)
-    return shapely.intersects(polys, corridor)
+    # only footprints whose bounding box meets the corridor's can intersect it: the exact
+    # test runs on those alone
+    x0, y0, x1, y1 = shapely.bounds(corridor)
+    lo, hi = corners.min(axis=1), corners.max(axis=1)
+    near = np.flatnonzero((hi[:, 0] >= x0) & (lo[:, 0] <= x1) & (hi[:, 1] >= y0)
+                          & (lo[:, 1] <= y1))
+    mask = np.zeros(len(path_s), dtype=bool)
+    mask[near] = shapely.intersects(shapely.polygons(corners[near]), corridor)
+    return mask
 
 
 def zones_for_route(rm: RoadMap, route: Movement, ego_length_m: float, ego_width_m: float,

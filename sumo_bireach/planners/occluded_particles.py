@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..geometry.footprint import pairwise_overlap, rectangle_corners
+from ..geometry.footprint import rect_pairs_overlap
 from ..network import Movement, RoadMap
 from .base import Command, Observation, Planner
 from .conflicts import GRID_M, ConflictZone, zones_for_route
@@ -123,9 +123,8 @@ def _tables(rm: RoadMap, route_id: str, le: float, we: float, lo: float, wo: flo
         if len(i):
             # both footprints grown by half a grid cell at either end (and a little sideways for
             # curved paths): any overlap between grid points shows at the nearest grid points
-            ec = rectangle_corners(e_xy[i], e_hd[i], le + GRID_M, we + _CURVE_PAD_M)
-            oc = rectangle_corners(o_xy[j], o_hd[j], lo_m + GRID_M, wo_m + _CURVE_PAD_M)
-            hit = pairwise_overlap(ec, oc)  # per pair, strict
+            hit = rect_pairs_overlap(e_xy[i], e_hd[i], le + GRID_M, we + _CURVE_PAD_M,
+                                     o_xy[j], o_hd[j], lo_m + GRID_M, wo_m + _CURVE_PAD_M)
             np.minimum.at(lo_k, i[hit], s_o[j[hit]])
             np.maximum.at(hi_k, i[hit], s_o[j[hit]])
         lo_u = np.minimum(lo_k[:-1], lo_k[1:]) - GRID_M
