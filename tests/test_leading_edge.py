@@ -291,3 +291,70 @@ def test_same_scenario_same_trajectory(rm, cfg):
 def test_config_rejects_bad_values(key, value):
     with pytest.raises(ConfigError, match=f"leading_edge.{key}"):
         Config().merged({"leading_edge": {key: value}})
+
+
+# --- plans_clear against its definition ------------------------------------------------------
+
+
+def _plans_clear_by_definition(s, t, gates, agents, s0, v0, clear_s, observed_clear_s):
+    """plans_clear as its docstring states it, zone by zone and agent by agent, with every
+    overlap interval tested for being in reach (lo <= hi) explicitly."""
+    bad = np.zeros(s.shape[:2], dtype=bool)
+    look = np.where(np.abs(s - s0) <= 1e-9, s - 0.1, s) if v0 <= 1e-3 else s
+    for k, (g, ag) in enumerate(zip(gates, agents, strict=True)):
+        lo, hi = g.lookup_cells(np.floor(look / GRID_M).astype(np.int64))
+        lo_p = np.minimum(lo[..., :-1], lo[..., 1:])
+        hi_p = np.maximum(hi[..., :-1], hi[..., 1:])
+        reach = lo_p <= hi_p
+        before = s < clear_s[k]
+        if np.isfinite(ag.phantom_front_s):
+            front = ag.phantom_front_s + ag.phantom_speed_mps * t[1:]
+            bad |= np.any(before[..., :-1] & reach & (front >= lo_p), axis=-1)
+            bad |= before[..., -1] & (lo[..., -1] <= hi[..., -1])
+        live_o = (s[..., :-1] < observed_clear_s[k]) & reach
+        for s_o, v_o in ag.observed:
+            o = s_o + v_o * t
+            bad |= np.any(live_o & (o[1:] >= lo_p) & (o[:-1] <= hi_p), axis=-1)
+    return ~bad
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_plans_clear_agrees_with_its_definition_on_random_plans(rm, seed):
+    """The vectorised check (all zones at once, the upper ends of the overlap intervals only
+    where observed vehicles need them) decides exactly as the definition does, on every gate of
+    a real network's busiest routes, for random plans, phantoms and observed vehicles."""
+    from sumo_bireach.planners.leading_edge import plans_clear
+
+    rng = np.random.default_rng(seed)
+    outcomes = np.zeros(2, dtype=int)  # plans found not clear, clear
+    for route in list(rm.movements.values())[::3]:
+        gates = gates_for_route(rm, route, 4.5, 1.8, 4.5, 1.8, 0.5, sumo_pose=True)
+        if not gates:
+            continue
+        for grid in gates:  # the grids hold intervals or "no overlap", nothing in between
+            lo, hi = grid._route_grid
+            assert np.array_equal(np.isfinite(lo), np.isfinite(hi))
+            assert np.all(lo[np.isfinite(lo)] <= hi[np.isfinite(lo)])
+        t = np.arange(0.0, 7.05, 0.1)
+        first = min(g.table.ego_extent[0] for g in gates)
+        s0 = float(rng.uniform(first - 15.0, first + 5.0))
+        v0 = float(rng.choice([0.0, rng.uniform(0.0, 12.0)]))
+        acc = rng.uniform(-6.0, 2.5, size=(3, 12, 1))
+        s = s0 + np.maximum(v0 * t + 0.5 * acc * t * t, 0.0)
+        s = np.maximum.accumulate(s, axis=-1)
+        agents = []
+        for g in gates:
+            ag = Agents(float(rng.uniform(g.other_in_s - 40.0, g.other_in_s)) if rng.random() < 0.7
+                        else -np.inf, float(rng.uniform(4.0, 12.0)))
+            ag.observed = [(float(rng.uniform(g.other_in_s - 30.0, g.other_last_s + 5.0)),
+                            float(rng.uniform(0.0, 12.0))) for _ in range(rng.integers(0, 4))]
+            agents.append(ag)
+        clear = [g.clear_s - float(rng.choice([0.0, rng.uniform(0.0, 8.0)])) for g in gates]
+        observed_clear = [c + float(rng.uniform(0.0, 10.0)) for c in clear]
+        for sel in [[k] for k in range(len(gates))] + [list(range(len(gates)))]:
+            args = ([gates[k] for k in sel], [agents[k] for k in sel], s0, v0,
+                    [clear[k] for k in sel], [observed_clear[k] for k in sel])
+            want = _plans_clear_by_definition(s, t, *args)
+            assert np.array_equal(plans_clear(s, t, *args), want)
+            outcomes += np.bincount(want.ravel().astype(int), minlength=2)
+    assert outcomes.min() > 20  # both verdicts, many times

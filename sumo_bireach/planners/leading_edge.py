@@ -160,29 +160,35 @@ def plans_clear(s: np.ndarray, t: np.ndarray, gates: list[Gate] | tuple[Gate, ..
     if v0 <= 1e-3:  # standing: it may stay where SUMO let it come to rest
         look = np.where(np.abs(s - s0) <= 1e-9, s - _STANDING_TOL_M, s)
     cell = np.floor(look * (1.0 / GRID_M)).astype(np.int64)
-    # every zone at once: (G, P, C, T) overlap intervals from the gates' stacked grids
+    # every zone at once: (G, P, C, T) overlap intervals from the gates' stacked grids. Every
+    # grid entry is either an interval (lo <= hi, both finite) or "no overlap" (+inf, -inf), so
+    # a finite lo already says the ego is in overlap reach, and an other's position o >= lo can
+    # only hold there: the upper ends are needed only for the observed vehicles.
     lo_g, hi_g = stacked_grids(tuple(gates[k] for k in keep))
-    np.clip(cell, 0, lo_g.shape[1] - 1, out=cell)
-    lo, hi = np.take(lo_g, cell, axis=1), np.take(hi_g, cell, axis=1)
+    np.minimum(cell, lo_g.shape[1] - 1, out=cell)
+    np.maximum(cell, 0, out=cell)
+    lo = np.take(lo_g, cell, axis=1)
     lo_p = np.minimum(lo[..., :-1], lo[..., 1:])  # per step [t_j, t_j+1]
-    hi_p = np.maximum(hi[..., :-1], hi[..., 1:])
-    reach = lo_p <= hi_p
     g_clear = np.array([gates[k].clear_s if clear_s is None else clear_s[k] for k in keep])
     before = s[None] < g_clear[:, None, None, None]  # (G, P, C, T)
-    live = before[..., :-1] & reach  # before clearing, in overlap reach
     front0 = np.array([agents[k].phantom_front_s for k in keep])
     speed = np.array([agents[k].phantom_speed_mps for k in keep])
     has = np.isfinite(front0)
     front = np.where(has, front0, -np.inf)[:, None] + speed[:, None] * t[None, 1:]  # (G, T-1)
-    bad = np.any(live & (front[:, None, None, :] >= lo_p), axis=-1)  # (G, P, C)
+    hit = front[:, None, None, :] >= lo_p  # in overlap reach and the phantom set is there
+    hit &= before[..., :-1]  # before clearing
+    bad = hit.any(axis=-1)  # (G, P, C)
     # still inside a zone at the end: the phantom set gets there eventually
-    bad |= before[..., -1] & (lo[..., -1] <= hi[..., -1]) & has[:, None, None]
+    bad |= before[..., -1] & (lo[..., -1] < np.inf) & has[:, None, None]
+    if any(agents[k].observed for k in keep):
+        hi = np.take(hi_g, cell, axis=1)
+        hi_p = np.maximum(hi[..., :-1], hi[..., 1:])
     for j, k in enumerate(keep):
         ag = agents[k]
         if not ag.observed:
             continue
-        live_o = live[j] if observed_clear_s is None else \
-            (s[..., :-1] < observed_clear_s[k]) & reach[j]
+        live_o = before[j, ..., :-1] if observed_clear_s is None else \
+            s[..., :-1] < observed_clear_s[k]
         for s_o, v_o in ag.observed:
             o = s_o + v_o * t
             bad[j] |= np.any(live_o & (o[1:] >= lo_p[j]) & (o[:-1] <= hi_p[j]), axis=-1)
