@@ -202,3 +202,35 @@ def test_a_stop_it_chooses_is_still_a_stop_at_the_next_step():
     after_creep = {b for a, b in zip(modes, modes[1:], strict=False) if a == "creep"}
     assert "committed" not in after_creep, after_creep
     assert res.row["outcome"] != "collision"
+
+
+def test_leading_edges_within_is_the_nearest_hidden_point_of_each_window(rm):
+    """The gate's leading edges (one visibility call for all windows, their layout cached) are
+    PathVisibility.leading_edge where the window covers the whole path upstream, and otherwise
+    the downstream end of the nearest hidden cell in the window (its start if none is hidden),
+    on the buffered synthetic map seen from points along every route."""
+    from sumo_bireach.planners.lane_visibility import leading_edges_within, path_visibility
+
+    rng = np.random.default_rng(5)
+    movements = list(rm.movements.values())
+    kinds = set()
+    for trial in range(60):
+        ego = movements[trial % len(movements)]
+        xy = ego.path.xy(np.array([rng.uniform(0.0, ego.length)]))[0]
+        vis = compute_visibility(xy, rm.occluder_segments, NO_VEHICLES, 50.0, 1440)
+        sel = [movements[i] for i in rng.integers(0, len(movements), 4)]
+        s_b = [float(rng.uniform(0.0, m.length)) for m in sel]
+        reach = float(rng.choice([8.0, 30.0, 1e4]))
+        got = leading_edges_within(vis, sel, s_b, reach, 0.5)
+        for mv, s, e in zip(sel, s_b, got, strict=True):
+            pv = path_visibility(vis, mv, 0.5)
+            if reach >= s:
+                assert e == pv.leading_edge(s)
+                kinds.add("whole")
+                continue
+            lo_k, hi_k = int(np.floor((s - reach) / 0.5)), int(np.ceil(s / 0.5))
+            hidden = np.flatnonzero(~pv.visible[lo_k:hi_k])
+            want = min((lo_k + hidden[-1] + 1) * 0.5, s) if len(hidden) else lo_k * 0.5
+            assert e == want
+            kinds.add("hidden" if len(hidden) else "clear")
+    assert kinds == {"whole", "hidden", "clear"}

@@ -96,8 +96,9 @@ class _Geometry:
             k = np.rint(np.asarray(z.ego_s) / GRID_M).astype(np.int64)
             member[np.clip(k, 0, g - 1), j] = True
             match_x[:, j] = np.interp(grid_s, z.ego_s, z.match_s) / ds - lo[j] + self.base[j]
-        self.member = member
-        self.any = member.any(axis=1)
+        # a position in cell k is in a zone when grid point k or k + 1 is (see above)
+        self.member2 = member[:-1] | member[1:]
+        self.any2 = self.member2.any(axis=1)
         self.match_x = match_x.ravel()
         dmatch = np.zeros_like(match_x)
         dmatch[:-1] = np.diff(match_x, axis=0)
@@ -119,14 +120,14 @@ class _Geometry:
         k = x.astype(np.int64)
         np.maximum(k, 0, out=k)
         np.minimum(k, self.n_grid - 1, out=k)
-        cand = (self.any[k] | self.any[k + 1]).nonzero()[0]
+        cand = self.any2[k].nonzero()[0]
         if not len(cand):
             e = np.zeros(0, dtype=np.int64)
             return cand, e, e, np.zeros(0)
         kc = k[cand]
         frac = x[cand]
         frac -= kc
-        cc, jj = (self.member[kc] | self.member[kc + 1]).nonzero()
+        cc, jj = self.member2[kc].nonzero()
         flat = kc[cc]
         flat *= len(self.zones)
         flat += jj

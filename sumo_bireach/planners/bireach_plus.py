@@ -147,18 +147,21 @@ class BireachPlusPlanner(BireachPlanner):
     """bireach's risk assessment with the commitment gate; see the module docstring."""
 
     name = "bireach-plus"
+    _grid: np.ndarray | None = None  # the fixed candidate accelerations (built on first use)
 
     def _plans(self, s0: float, v0: float, cands: np.ndarray, t: np.ndarray, dt: float,
                refuge_s: float | None) -> np.ndarray:
         """Centre positions (4, C, T) of each candidate held for one step ``dt`` and then:
         full acceleration (go), the comfortable stop, the emergency stop at a_min, and full
-        acceleration then the comfortable stop at the refuge (-inf where there is none)."""
+        acceleration then the comfortable stop at the refuge (-inf where there is none); only
+        the first three (3, C, T) when there is no refuge."""
         ec, pc = self.config.ego, self.config.bireach_plus
         v_max = ec.speed_max_mps
         # the first step as the controller and SUMO take it (ballistic, the speed clipped)
-        v1 = np.clip(v0 + cands * dt, 0.0, v_max)
+        v1 = np.minimum(np.maximum(v0 + cands * dt, 0.0), v_max)
         s1 = s0 + (v0 + v1) * (0.5 * dt)
-        held = s0 + (s1 - s0)[:, None] * np.clip(t / dt, 0.0, 1.0)[None, :]
+        n_first = int(np.count_nonzero(t <= dt))  # the times within the first step: a prefix
+        held = s0 + (s1 - s0)[:, None] * (t[:n_first] / dt)[None, :]  # t / dt in [0, 1]
         tail = np.maximum(t - dt, 0.0)
         cont = np.array([ec.accel_max_mps2, -pc.stop_decel_mps2, ec.accel_min_mps2])
         after, _ = frs_const_accel(s1[None, :, None], v1[None, :, None], cont[:, None, None],
@@ -172,14 +175,15 @@ class BireachPlusPlanner(BireachPlanner):
         stopped = tail[None, None, :] >= (v1[None, :] / b)[..., None] - 1e-12
         after[1:] += np.where(stopped, extra[..., None], 0.0) + _STOP_EPS_M
         after[1] += _STOP_ROOM_M
-        ref = np.full_like(held, -np.inf)
-        if refuge_s is not None:
+        if refuge_s is None:
+            out = after
+        else:
+            ref = np.full((len(cands), len(t)), -np.inf)
             pos, ok = refuge_positions(s1, v1, tail, refuge_s, ec.accel_max_mps2,
                                        pc.stop_decel_mps2, v_max)
             ref[ok] = pos[ok] + _STOP_BUFFER_M
-        out = np.concatenate([after, ref[None]])
-        first = t <= dt
-        out[:, :, first] = held[None, :, first]
+            out = np.concatenate([after, ref[None]])
+        out[:, :, :n_first] = held[None]
         return out
 
     def _plan(self, obs: Observation) -> Command:
@@ -225,13 +229,17 @@ class BireachPlusPlanner(BireachPlanner):
                 if s_o <= active[k].other_last_s:
                     agents[k].observed.append((s_o, veh.speed_mps))
 
-        creep = float(np.clip((pc.creep_speed_mps - ego.speed_mps) / dt, a_min, a_max))
-        cands = np.unique(np.concatenate([np.linspace(a_min, a_max, pc.n_candidates),
-                                          [nominal, u_d, creep]]))
+        creep = min(max((pc.creep_speed_mps - ego.speed_mps) / dt, a_min), a_max)
+        if self._grid is None:
+            self._grid = np.linspace(a_min, a_max, pc.n_candidates)
+        cands = np.sort(np.concatenate([self._grid, [nominal, u_d, creep]]))
+        cands = cands[np.concatenate([[True], cands[1:] != cands[:-1]])]  # np.unique, cheaper
         t = np.arange(0.0, pc.horizon_s + 0.5 * pc.check_dt_s, pc.check_dt_s)
         s = self._plans(ego.s_m, ego.speed_mps, cands, t, dt, refuge(active, clear_of, ego.s_m))
-        has_ref = s[3, :, -1] > -np.inf
-        s[3, ~has_ref] = s[1, ~has_ref]
+        # without a refuge (the usual case) its plan is never allowed: it is not checked
+        has_ref = s[3, :, -1] > -np.inf if len(s) == 4 else np.zeros(len(cands), dtype=bool)
+        if len(s) == 4:
+            s[3, ~has_ref] = s[1, ~has_ref]
         for s_l, v_l, len_l in leaders:  # every plan follows a leader, never passes through it
             np.minimum(s, s_l + v_l * t - 0.5 * (ego.length_m + len_l)
                        - cfg.desired.idm_min_gap_m, out=s)
@@ -242,8 +250,8 @@ class BireachPlusPlanner(BireachPlanner):
         for s_f, v_f, len_f in followers:  # run into from behind before the goal
             reach = s_f + v_f * t + 0.5 * (ego.length_m + len_f) + pc.margin_m
             ok &= ~np.any(before_goal & (reach >= s), axis=-1)
-        go_ok, stop_ok, em_ok, ref_ok = ok
-        ref_ok &= has_ref
+        go_ok, stop_ok, em_ok = ok[:3]
+        ref_ok = ok[3] & has_ref if len(ok) == 4 else has_ref
         at_line = ego.front_s_m >= route.stop_s - 1.0
 
         def closest(mask: np.ndarray, target: float) -> float:

@@ -91,23 +91,56 @@ def leading_edges_within(vis: Visibility, movements: list[Movement], s_before: l
     """Per movement, :meth:`PathVisibility.leading_edge` looking only ``reach_m`` upstream of
     its ``s_before``: the nearest non-visible point there, or the window's start when it is all
     visible (what lies beyond is treated as hidden; nothing from there reaches the zone within
-    the horizon that set ``reach_m``). Samples only the windows' cells, in one call."""
-    windows, pts = [], []
+    the horizon that set ``reach_m``). Samples only the windows' cells, in one call; the
+    windows' layout is computed once per (movements, s_before, reach_m, ds)."""
+    return _windows(tuple(movements), tuple(float(s) for s in s_before), float(reach_m),
+                    float(ds)).edges(vis)
+
+
+@dataclass(frozen=True, eq=False)
+class _EdgeWindows:
+    """The cells of every window of :func:`leading_edges_within`, concatenated."""
+
+    pts: np.ndarray  # (P, 2) cell midpoints of all windows
+    k_start: np.ndarray  # (W,) first cell of each window on its movement
+    k_end: np.ndarray  # (W,) one past its last cell
+    s_before: np.ndarray  # (W,) m
+    first: np.ndarray  # (W,) start of each window in pts
+    nonempty: np.ndarray  # (W,) bool
+    pos: np.ndarray  # (P,) 0 .. P-1
+    ds: float
+
+    def edges(self, vis: Visibility) -> list[float]:
+        ds = self.ds
+        # empty windows: s_before clipped to the path; all visible: the window's start
+        out = np.where(self.nonempty, self.k_start * ds,
+                       np.maximum(np.minimum(self.s_before, self.k_end * ds), 0.0))
+        if len(self.pts):
+            hidden = np.where(vis.visible(self.pts), -1, self.pos)
+            last = np.maximum.reduceat(hidden, self.first[self.nonempty])  # last hidden cell
+            k = np.flatnonzero(self.nonempty)[last >= 0]
+            last = last[last >= 0] - self.first[k]
+            out[k] = np.minimum((self.k_start[k] + last + 1) * ds, self.s_before[k])
+        return out.tolist()
+
+
+@functools.lru_cache(maxsize=1024)
+def _windows(movements: tuple[Movement, ...], s_before: tuple[float, ...], reach_m: float,
+             ds: float) -> _EdgeWindows:
+    k0, k1, pts = [], [], []
     for mv, s_b in zip(movements, s_before, strict=True):
-        mid = _cell_midpoints(mv, float(ds))
+        mid = _cell_midpoints(mv, ds)
         k_end = int(min(max(np.ceil(s_b / ds), 0), len(mid)))
         k_start = int(max(0, np.floor((s_b - reach_m) / ds)))
-        windows.append((k_start, max(k_end, k_start), s_b))
+        k0.append(k_start)
+        k1.append(max(k_end, k_start))
         pts.append(mid[k_start:max(k_end, k_start)])
-    visible = vis.visible(np.concatenate(pts)) if pts else np.zeros(0, dtype=bool)
-    out, i = [], 0
-    for k_start, k_end, s_b in windows:
-        hidden = np.flatnonzero(~visible[i:i + k_end - k_start])
-        i += k_end - k_start
-        if k_end == k_start:
-            out.append(float(max(min(s_b, k_end * ds), 0.0)))
-        elif len(hidden):
-            out.append(float(min((k_start + hidden[-1] + 1) * ds, s_b)))
-        else:
-            out.append(float(k_start * ds))
+    k_start, k_end = np.array(k0, dtype=np.int64), np.array(k1, dtype=np.int64)
+    n = k_end - k_start
+    first = np.concatenate([[0], np.cumsum(n)[:-1]]).astype(np.int64)
+    allpts = np.concatenate(pts) if pts else np.zeros((0, 2))
+    out = _EdgeWindows(allpts, k_start, k_end, np.array(s_before, dtype=float), first, n > 0,
+                       np.arange(len(allpts)), ds)
+    for arr in (out.pts, out.k_start, out.k_end, out.s_before, out.first, out.nonempty, out.pos):
+        arr.flags.writeable = False
     return out

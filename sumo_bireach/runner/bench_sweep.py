@@ -32,7 +32,7 @@ from .sweep import NetworkRef, check_planners, find_networks, run_sweep
 SCENARIOS = 10
 ROOT_SEED = 0
 JOBS = (1, 2)
-TARGETS_CORE_S = {"bireach": 0.25}
+TARGETS_CORE_S = {"bireach": 0.25, "bireach-plus": 0.25}
 
 
 def bench_networks(tmp: Path, root: Path = Path("networks")) -> list[NetworkRef]:
