@@ -109,9 +109,11 @@ def test_overlap_tables_never_miss_an_overlap_of_the_footprints(rm, cfg):
                           4000)
         s_o = rng.uniform(max(tab.zone.other_s_in - 8.0, 0.0),
                           min(tab.zone.other_s_out + 8.0, other.length), 4000)
-        ec = rectangle_corners(route.path.xy(s_e), route.path.heading(s_e), 4.5, 1.8)
-        oc = rectangle_corners(other.path.xy(s_o), other.path.heading(s_o), 4.5 + 2 * margin,
-                               1.8 + 2 * margin)
+        # the footprints where SUMO puts them (front on the lane, heading along the chord)
+        e_xy, e_hd = route.path.vehicle_pose(s_e, 4.5)
+        o_xy, o_hd = other.path.vehicle_pose(s_o, 4.5)
+        ec = rectangle_corners(e_xy, e_hd, 4.5, 1.8)
+        oc = rectangle_corners(o_xy, o_hd, 4.5 + 2 * margin, 1.8 + 2 * margin)
         truth = _overlaps(ec, oc)
         lo, hi = tab.lookup(s_e)
         flagged = (s_o >= lo) & (s_o <= hi)
@@ -120,8 +122,8 @@ def test_overlap_tables_never_miss_an_overlap_of_the_footprints(rm, cfg):
         # and hardly ever far off: a flagged pair is nearly always within a grid cell or two of
         # a true overlap (the interval is the hull of the overlapping positions of two
         # neighbouring ego grid points, which on curves can bridge a gap)
-        oc_big = rectangle_corners(other.path.xy(s_o), other.path.heading(s_o),
-                                   4.5 + 2 * margin + 8 * GRID_M, 1.8 + 2 * margin + 4 * GRID_M)
+        oc_big = rectangle_corners(o_xy, o_hd, 4.5 + 2 * margin + 8 * GRID_M,
+                                   1.8 + 2 * margin + 4 * GRID_M)
         near = _overlaps(ec, oc_big)
         assert np.mean(~near[flagged]) < 0.02
 

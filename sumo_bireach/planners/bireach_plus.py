@@ -197,7 +197,7 @@ class BireachPlusPlanner(BireachPlanner):
         goal_c = (obs.goal_front_s_m if obs.goal_front_s_m is not None else route.length) \
             - 0.5 * ego.length_m
         gates = gates_for_route(obs.roadmap, route, ego.length_m, ego.width_m, len_o,
-                                cfg.traffic.width_m, pc.margin_m, sumo_pose=True)
+                                cfg.traffic.width_m, pc.margin_m)
         # an observed vehicle on a merging movement must not reach the ego on the shared lane
         # before the goal (others never yield); the hidden ones are judged up to the merge
         # (leading-edge's clearing point), after which the ego sees behind it

@@ -77,15 +77,14 @@ class OverlapTable:
 
 def overlap_tables(rm: RoadMap, route: Movement, ego_length_m: float, ego_width_m: float,
                    other_length_m: float, other_width_m: float, margin_m: float,
-                   sumo_pose: bool = False) -> tuple[OverlapTable, ...]:
+                   sumo_pose: bool = True) -> tuple[OverlapTable, ...]:
     """One table per conflict zone of ``route`` (cached per network, route, sizes and margin).
 
-    ``sumo_pose``: place the footprints as SUMO does (:meth:`Path.vehicle_pose`: front on the
-    path, heading along the chord from the back), not at the path point with the segment's
-    heading. On a tight turn the two differ by up to about a metre at a corner and 12° (measured
-    on the committed networks), more than the usual margin; ``bireach-plus`` uses SUMO's. The
-    baselines' committed results were computed with the path point (the default), see
-    docs/discussion.md.
+    Both footprints are placed as SUMO places them (:meth:`Path.vehicle_pose`: front on the
+    path, heading along the chord from the back). ``sumo_pose=False`` places them at the path
+    point with the segment's heading instead, as the baselines did before; on a tight turn the
+    two differ by up to about a metre at a corner and 12° (measured on the committed networks),
+    more than the usual margin. It is kept only for the test that shows this.
     """
     return _tables(rm, route.movement_id, round(ego_length_m, 6), round(ego_width_m, 6),
                    round(other_length_m, 6), round(other_width_m, 6), round(margin_m, 6),
@@ -101,7 +100,7 @@ def _poses(mv: Movement, s: np.ndarray, length: float, sumo_pose: bool
 
 @functools.lru_cache(maxsize=256)
 def _tables(rm: RoadMap, route_id: str, le: float, we: float, lo: float, wo: float, m: float,
-            sumo_pose: bool = False) -> tuple[OverlapTable, ...]:
+            sumo_pose: bool = True) -> tuple[OverlapTable, ...]:
     route = rm.movements[route_id]
     lo_m, wo_m = lo + 2.0 * m, wo + 2.0 * m
     reach = 0.5 * (np.hypot(le + GRID_M, we + _CURVE_PAD_M)
