@@ -14,6 +14,8 @@ import numpy as np
 import shapely
 from numpy.typing import ArrayLike
 
+from .._arrays import ramp
+
 _TWO_PI = 2.0 * np.pi
 # Radii are kept strictly positive so the star polygon stays simple (valid).
 _MIN_RADIUS_M = 1e-6
@@ -162,19 +164,6 @@ def _edge_vehicle(n_edges: int) -> np.ndarray:
     table = np.arange(n_edges, dtype=np.intp) >> 2
     table.setflags(write=False)
     return table
-
-
-_RAMP = np.arange(0, dtype=np.intp)
-
-
-def _ramp(n: int) -> np.ndarray:
-    """A read-only view of arange(n) (intp), from a cached array grown on demand."""
-    global _RAMP
-    if len(_RAMP) < n:
-        ramp = np.arange(max(n, 2 * len(_RAMP), 1 << 14), dtype=np.intp)
-        ramp.setflags(write=False)
-        _RAMP = ramp
-    return _RAMP[:n]
 
 
 # Work array z (6, 2, S): x and y of the vectors e = b - a, then of the points a, b (segment
@@ -334,7 +323,7 @@ def _radius_and_owner(
     end = np.add.accumulate(n_edges)
     np.subtract(k_end, end, out=seg[6].view(np.intp))  # k - j for the edges j of a segment
     rep = np.repeat(seg[3:7], n_edges, axis=1)
-    k = _ramp(int(end[-1])) + rep[3].view(np.intp)
+    k = ramp(int(end[-1])) + rep[3].view(np.intp)
     # Edge term: num / (cos(theta_k) gx + sin(theta_k) gy).
     prod = _edge_table(n_bins).take(k, axis=1)
     prod *= rep[1:3]

@@ -68,24 +68,15 @@ import numbers
 
 import numpy as np
 
+from .._arrays import ramp
+
 __all__ = ["dbscan_1d", "dbscan_1d_sklearn"]
 
 # sklearn's NearestNeighbors(algorithm="auto") uses brute force iff n_neighbors (5) >= n // 2.
 _BRUTE_MAX_N = 11
 _UNIT_ROUNDOFF = 2.0**-53
-_ARANGE = np.arange(0)  # shared read-only 0, 1, 2, ... (see _arange)
 # The ascending fast path labels clusters in a Python loop; beyond this many it defers.
 _MAX_LOOP_CLUSTERS = 64
-
-
-def _arange(k: int) -> np.ndarray:
-    """Read-only ``np.arange(k)`` (a view of a cached, grown-on-demand array)."""
-    global _ARANGE
-    if _ARANGE.shape[0] < k:
-        a = np.arange(max(k, 2 * _ARANGE.shape[0]))
-        a.flags.writeable = False
-        _ARANGE = a
-    return _ARANGE[:k]
 
 
 def _as_1d_float(x: np.ndarray) -> np.ndarray:
@@ -286,8 +277,8 @@ def _dbscan_ascending(x: np.ndarray, eps: float, min_samples: float) -> np.ndarr
     # c_k sorts before x_j.  rank[i] = position of buf[i] in the merged order, so
     # rank[k] = k + #{j : x_j < c_k} and rank[n + j] = j + #{k : c_k <= x_j}.
     rank = np.empty(2 * n, dtype=np.intp)
-    rank[np.argsort(buf[:-1], kind="stable")] = _arange(2 * n)
-    hi = rank[:n] - _arange(n)
+    rank[np.argsort(buf[:-1], kind="stable")] = ramp(2 * n)
+    hi = rank[:n] - ramp(n)
     # d[k] = fl(x[hi[k]] - x_k) >= 0 (c_k >= x_k); squaring is monotone on d >= 0, so the
     # smallest d decides whether every d**2 exceeds eps**2.
     d = xs[hi]
