@@ -17,6 +17,7 @@ from sumo_bireach.network import load_roadmap
 from sumo_bireach.planners.base import EgoObs, Observation, VehicleObs
 from sumo_bireach.planners.bireach_plus import BireachPlusPlanner
 from sumo_bireach.planners.leading_edge import gates_for_route
+from sumo_bireach.planners.occluded_particles import overlap_tables
 from sumo_bireach.runner.episode import run_episode
 from sumo_bireach.scenario import EgoSpec, Scenario, timed_other
 
@@ -166,8 +167,7 @@ def test_gate_tables_hold_every_sumo_footprint_overlap(sumo_pose):
     route = rm.movements["124953238_0>124953223#0_1"]
     margin = Config().bireach_plus.margin_m
     le, we, lo, wo = 4.5, 1.8, 4.5, 1.8
-    tables = [g.table for g in gates_for_route(rm, route, le, we, lo, wo, margin,
-                                               sumo_pose=sumo_pose)]
+    tables = overlap_tables(rm, route, le, we, lo, wo, margin, sumo_pose=sumo_pose)
     assert any(t.zone.other.movement_id == "128248206_1>-124953238_0" for t in tables)
     checked = 0
     for tab in tables:

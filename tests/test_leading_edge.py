@@ -328,7 +328,7 @@ def test_plans_clear_agrees_with_its_definition_on_random_plans(rm, seed):
     rng = np.random.default_rng(seed)
     outcomes = np.zeros(2, dtype=int)  # plans found not clear, clear
     for route in list(rm.movements.values())[::3]:
-        gates = gates_for_route(rm, route, 4.5, 1.8, 4.5, 1.8, 0.5, sumo_pose=True)
+        gates = gates_for_route(rm, route, 4.5, 1.8, 4.5, 1.8, 0.5)
         if not gates:
             continue
         for grid in gates:  # the grids hold intervals or "no overlap", nothing in between

@@ -80,21 +80,20 @@ class Agents:
 
 
 def gates_for_route(rm: RoadMap, route: Movement, ego_length_m: float, ego_width_m: float,
-                    other_length_m: float, other_width_m: float, margin_m: float,
-                    sumo_pose: bool = True) -> tuple[Gate, ...]:
-    """The gates of every conflict zone of ``route`` (cached per network, route, sizes, margin);
-    ``sumo_pose`` as in :func:`~.occluded_particles.overlap_tables`."""
+                    other_length_m: float, other_width_m: float, margin_m: float
+                    ) -> tuple[Gate, ...]:
+    """The gates of every conflict zone of ``route`` (cached per network, route, sizes, margin),
+    on :func:`~.occluded_particles.overlap_tables`."""
     return _gates(rm, route.movement_id, round(ego_length_m, 6), round(ego_width_m, 6),
-                  round(other_length_m, 6), round(other_width_m, 6), round(margin_m, 6),
-                  bool(sumo_pose))
+                  round(other_length_m, 6), round(other_width_m, 6), round(margin_m, 6))
 
 
 @functools.lru_cache(maxsize=256)
-def _gates(rm: RoadMap, route_id: str, le: float, we: float, lo: float, wo: float, m: float,
-           sumo_pose: bool = True) -> tuple[Gate, ...]:
+def _gates(rm: RoadMap, route_id: str, le: float, we: float, lo: float, wo: float, m: float
+           ) -> tuple[Gate, ...]:
     route = rm.movements[route_id]
     out = []
-    for tab in overlap_tables(rm, route, le, we, lo, wo, m, sumo_pose):
+    for tab in overlap_tables(rm, route, le, we, lo, wo, m):
         z = tab.zone
         first, last = tab.ego_extent
         if not np.isfinite(first):
