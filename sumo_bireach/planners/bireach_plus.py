@@ -147,7 +147,15 @@ class BireachPlusPlanner(BireachPlanner):
     """bireach's risk assessment with the commitment gate; see the module docstring."""
 
     name = "bireach-plus"
-    _grid: np.ndarray | None = None  # the fixed candidate accelerations (built on first use)
+
+    def __init__(self, config, roadmap, route, rng) -> None:
+        super().__init__(config, roadmap, route, rng)
+        pc = config.bireach_plus
+        # the fixed candidate accelerations and the check times, the same every step
+        self._grid = np.linspace(config.ego.accel_min_mps2, config.ego.accel_max_mps2,
+                                 pc.n_candidates)
+        self._t = np.arange(0.0, pc.horizon_s + 0.5 * pc.check_dt_s, pc.check_dt_s)
+        self._t.setflags(write=False)
 
     def _plans(self, s0: float, v0: float, cands: np.ndarray, t: np.ndarray, dt: float,
                refuge_s: float | None) -> np.ndarray:
@@ -230,15 +238,14 @@ class BireachPlusPlanner(BireachPlanner):
                     agents[k].observed.append((s_o, veh.speed_mps))
 
         creep = min(max((pc.creep_speed_mps - ego.speed_mps) / dt, a_min), a_max)
-        if self._grid is None:
-            self._grid = np.linspace(a_min, a_max, pc.n_candidates)
         cands = np.sort(np.concatenate([self._grid, [nominal, u_d, creep]]))
         cands = cands[np.concatenate([[True], cands[1:] != cands[:-1]])]  # np.unique, cheaper
-        t = np.arange(0.0, pc.horizon_s + 0.5 * pc.check_dt_s, pc.check_dt_s)
+        t = self._t
         s = self._plans(ego.s_m, ego.speed_mps, cands, t, dt, refuge(active, clear_of, ego.s_m))
-        # without a refuge (the usual case) its plan is never allowed: it is not checked
-        has_ref = s[3, :, -1] > -np.inf if len(s) == 4 else np.zeros(len(cands), dtype=bool)
+        # without a refuge (the usual case) there is no refuge plan: nothing to check
+        has_ref = np.zeros(len(cands), dtype=bool)
         if len(s) == 4:
+            has_ref = s[3, :, -1] > -np.inf
             s[3, ~has_ref] = s[1, ~has_ref]
         for s_l, v_l, len_l in leaders:  # every plan follows a leader, never passes through it
             np.minimum(s, s_l + v_l * t - 0.5 * (ego.length_m + len_l)
