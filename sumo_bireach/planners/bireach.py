@@ -19,6 +19,7 @@ hypothesis costs O(1) whatever the number or the area of the occluded regions.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterator, Mapping
 from typing import Any
 
@@ -103,6 +104,9 @@ class _Geometry:
         dmatch = np.zeros_like(match_x)
         dmatch[:-1] = np.diff(match_x, axis=0)
         self.dmatch_x = dmatch.ravel()
+        for arr in vars(self).values():  # shared between planners (see _geometry_for)
+            if isinstance(arr, np.ndarray):
+                arr.flags.writeable = False
 
     def to_arc_length(self, jj: np.ndarray, x: np.ndarray) -> np.ndarray:
         """Cell coordinates of zone jj back to arc lengths on its movement (m)."""
@@ -193,6 +197,15 @@ class _Geometry:
         return fb
 
 
+
+@functools.lru_cache(maxsize=256)
+def _geometry_for(zones: tuple[ConflictZone, ...], route_length_m: float, ds_m: float,
+                  reach_m: float) -> _Geometry:
+    """One :class:`_Geometry` per route, sizes and settings, shared by every planner of a
+    worker (``zones`` come cached from :func:`zones_for_route`, so they hash by identity)."""
+    return _Geometry(zones, route_length_m, ds_m, reach_m)
+
+
 class BireachExplain(Mapping):
     """Why bireach chose its command at one step; arrays are computed on first access.
 
@@ -269,8 +282,8 @@ class BireachPlanner(Planner):
             tr, bc = self.config.traffic, self.config.bireach
             zones = zones_for_route(obs.roadmap, obs.route, obs.ego.length_m, obs.ego.width_m,
                                     tr.length_m, tr.width_m)
-            self._geometry = _Geometry(zones, obs.route.length, bc.lane_sample_m,
-                                       bc.other_speed_max_mps * bc.horizon_s)
+            self._geometry = _geometry_for(zones, obs.route.length, bc.lane_sample_m,
+                                           bc.other_speed_max_mps * bc.horizon_s)
             self._geometry_key = key
         return self._geometry
 

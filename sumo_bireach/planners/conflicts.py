@@ -33,19 +33,26 @@ class ConflictZone:
     other_s_out: float
 
 
-def _overlap_mask(path_s: np.ndarray, mover: Movement, length: float, width: float,
-                  corridor: shapely.Geometry) -> np.ndarray:
-    xy, hd = mover.path.vehicle_pose(path_s, length)
-    corners = rectangle_corners(xy, hd, length, width)
-    # only footprints whose bounding box meets the corridor's can intersect it: the exact
-    # test runs on those alone
-    x0, y0, x1, y1 = shapely.bounds(corridor)
-    lo, hi = corners.min(axis=1), corners.max(axis=1)
-    near = np.flatnonzero((hi[:, 0] >= x0) & (lo[:, 0] <= x1) & (hi[:, 1] >= y0)
-                          & (lo[:, 1] <= y1))
-    mask = np.zeros(len(path_s), dtype=bool)
-    mask[near] = shapely.intersects(shapely.polygons(corners[near]), corridor)
-    return mask
+class _Footprints:
+    """A movement's footprints at every grid position of its path, as SUMO places them, in a
+    bounding-box tree: which of them meet a corridor is one query."""
+
+    def __init__(self, mover: Movement, length: float, width: float) -> None:
+        self.grid = np.arange(0.0, mover.length + 1e-9, GRID_M)
+        xy, hd = mover.path.vehicle_pose(self.grid, length)
+        self.tree = shapely.STRtree(shapely.polygons(rectangle_corners(xy, hd, length, width)))
+
+    def overlap_mask(self, corridor: shapely.Geometry) -> np.ndarray:
+        """Whether each footprint intersects ``corridor`` (the exact test of
+        ``shapely.intersects``, run only on those whose bounding box meets the corridor's)."""
+        mask = np.zeros(len(self.grid), dtype=bool)
+        mask[self.tree.query(corridor, predicate="intersects")] = True
+        return mask
+
+
+@functools.lru_cache(maxsize=1024)
+def _footprints(rm: RoadMap, movement_id: str, length: float, width: float) -> _Footprints:
+    return _Footprints(rm.movements[movement_id], length, width)
 
 
 def zones_for_route(rm: RoadMap, route: Movement, ego_length_m: float, ego_width_m: float,
@@ -59,7 +66,7 @@ def zones_for_route(rm: RoadMap, route: Movement, ego_length_m: float, ego_width
 def _zones(rm: RoadMap, route_id: str, le: float, we: float, lo: float, wo: float
            ) -> tuple[ConflictZone, ...]:
     route = rm.movements[route_id]
-    ego_grid = np.arange(0.0, route.length + 1e-9, GRID_M)
+    ego_fp = _footprints(rm, route_id, le, we)
     ego_corridor = shapely.buffer(shapely.linestrings(route.path.points), we / 2.0,
                                   cap_style="flat")
     zones = []
@@ -71,17 +78,17 @@ def _zones(rm: RoadMap, route_id: str, le: float, we: float, lo: float, wo: floa
                                   cap_style="flat")
         if not shapely.intersects(shapely.buffer(corridor, le), ego_corridor):
             continue
-        mask = _overlap_mask(ego_grid, route, le, we, corridor)
+        mask = ego_fp.overlap_mask(corridor)
         if not mask.any():
             continue
-        other_grid = np.arange(0.0, other.length + 1e-9, GRID_M)
-        omask = _overlap_mask(other_grid, other, lo, wo, ego_corridor)
+        other_fp = _footprints(rm, mid, lo, wo)
+        omask = other_fp.overlap_mask(ego_corridor)
         if not omask.any():
             continue
-        es = ego_grid[mask]
+        es = ego_fp.grid[mask]
         match, _ = other.path.project(route.path.xy(es))
         zones.append(ConflictZone(other=other, ego_s=es, match_s=np.asarray(match),
                                   ego_s_in=float(es[0]), ego_s_out=float(es[-1]),
-                                  other_s_in=float(other_grid[omask][0]),
-                                  other_s_out=float(other_grid[omask][-1])))
+                                  other_s_in=float(other_fp.grid[omask][0]),
+                                  other_s_out=float(other_fp.grid[omask][-1])))
     return tuple(zones)
