@@ -151,6 +151,8 @@ def build_parser() -> argparse.ArgumentParser:
     _common(bf)
     bs = bsub.add_parser("sweep", help="simulations per second of a fixed small sweep")
     bs.add_argument("--planners", type=_csv_list, default=None)
+    bs.add_argument("--rounds", type=int, default=3,
+                    help="repeats of the whole bench; medians are reported (default 3)")
     bs.add_argument("--json", action="store_true")
     _common(bs)
 

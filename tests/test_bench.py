@@ -1,4 +1,4 @@
-"""``bench planners``: one record per (planner, particles, case) with the documented keys."""
+"""``bench planners``, ``feasibility`` and ``sweep``: the records they print, as documented."""
 
 from __future__ import annotations
 
@@ -47,3 +47,30 @@ def test_bench_feasibility_reports_search_and_baseline_times(capsys, monkeypatch
     assert 0 < rec["search_median_ms"] <= rec["search_p95_ms"] <= rec["search_max_ms"]
     assert rec["ratio_search_to_sim"] == pytest.approx(
         rec["search_median_ms"] / rec["naive_sim_median_ms"], rel=0.02)
+
+
+def test_bench_sweep_reports_medians_of_rounds_and_the_ratio_to_naive():
+    from statistics import median
+
+    from sumo_bireach.errors import InputError
+    from sumo_bireach.runner.bench_sweep import format_bench, run_bench
+
+    records, nets = run_bench(Config(), ["bireach-plus"], jobs_list=(1,), scenarios=2,
+                              rounds=3, root=ROOT / "networks" / "synthetic")
+    assert nets == ["synthetic"]
+    by = {r["planner"]: r for r in records}
+    assert set(by) == {"bireach-plus", "naive"}  # naive always runs: it is the baseline
+    for r in records:
+        assert r["sims"] == 2 and r["rounds"] == 3 and r["errors"] == 0
+        rounds = r["rounds_core_s_per_sim"]
+        assert len(rounds) == 3 and all(c > 0 for c in rounds)
+        assert r["core_s_per_sim"] == pytest.approx(median(rounds), abs=1e-4)
+    assert by["naive"]["core_s_vs_naive"] == 1.0
+    ratios = [p / n for p, n in zip(by["bireach-plus"]["rounds_core_s_per_sim"],
+                                    by["naive"]["rounds_core_s_per_sim"], strict=True)]
+    assert by["bireach-plus"]["core_s_vs_naive"] == pytest.approx(median(ratios), rel=1e-2)
+    text = format_bench(records, nets, scenarios=2)
+    assert "medians of 3 rounds" in text
+    assert "target: bireach-plus <= 0.25 core-s/sim at j=1" in text
+    with pytest.raises(InputError, match="--rounds"):
+        run_bench(Config(), ["naive"], jobs_list=(1,), scenarios=1, rounds=0)

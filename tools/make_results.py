@@ -247,9 +247,11 @@ def main(argv: list[str] | None = None) -> int:
                  + _md_table([feas], ["scenarios", "feasible", "search_median_ms",
                                       "search_p95_ms", "search_max_ms", "naive_sim_median_ms",
                                       "ratio_search_to_sim"])
-                 + "\n`sumo-bireach bench sweep --json`:\n\n"
+                 + "\n`sumo-bireach bench sweep --json` (medians of 3 rounds, fresh workers "
+                   "for every measurement; `core_s_vs_naive`: over naive's in the same "
+                   "round):\n\n"
                  + _md_table(sweep, ["planner", "jobs", "sims", "sims_per_s",
-                                     "core_s_per_sim"]) + "\n")
+                                     "core_s_per_sim", "core_s_vs_naive"]) + "\n")
     pngs = sorted(p.relative_to(ROOT / "docs") for p in FIGS.rglob("*.png")
                   if "frame_" not in p.name or p.name.endswith("000.png"))
     figures = "".join(f"![{p.stem}]({p.as_posix()})\n" for p in pngs)
