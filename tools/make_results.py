@@ -142,7 +142,7 @@ def _point(rows, label: str):
 def _curve(results: Path, main: list[dict[str, str]], side: int) -> tuple[str, list]:
     """bireach-plus's collision and goal rates against the hidden-vehicle speed, on the first
     `side` scenarios of every intersection (the default from the headline sweep)."""
-    from sumo_bireach.runner.report import _pct
+    from sumo_bireach.runner.report import _pct, planner_totals
 
     points, lines = [], []
     for v in sorted((*CURVE_SPEEDS, DEFAULT_HIDDEN_SPEED)):
@@ -154,10 +154,12 @@ def _curve(results: Path, main: list[dict[str, str]], side: int) -> tuple[str, l
         p = _point(rows, f"{v} m/s")
         points.append(p)
         timeouts = sum(r["outcome"] == "timeout" for r in rows) / max(1, len(rows))
+        terminal = planner_totals(rows)["mean_terminal_speed_mps"]
         lines.append(f"| {v} | {len(rows)} | {_pct(p[1])} [{_pct(p[2])}, {_pct(p[3])}] "
-                     f"| {_pct(p[4])} | {_pct(timeouts)} |")
+                     f"| {_pct(p[4])} | {_pct(timeouts)} | {terminal:.2f} |")
     table = ("| hidden-vehicle speed (m/s) | runs | collision rate (%) [95% CI] | goal rate (%) "
-             "| timeout rate (%) |\n|---:|---:|---:|---:|---:|\n" + "\n".join(lines) + "\n")
+             "| timeout rate (%) | mean terminal speed (m/s) |\n|---:|---:|---:|---:|---:|---:|\n"
+             + "\n".join(lines) + "\n")
     return table, points
 
 
