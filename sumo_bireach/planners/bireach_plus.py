@@ -158,11 +158,13 @@ class BireachPlusPlanner(BireachPlanner):
         self._t.setflags(write=False)
 
     def _plans(self, s0: float, v0: float, cands: np.ndarray, t: np.ndarray, dt: float,
-               refuge_s: float | None) -> np.ndarray:
-        """Centre positions (4, C, T) of each candidate held for one step ``dt`` and then:
-        full acceleration (go), the comfortable stop, the emergency stop at a_min, and full
-        acceleration then the comfortable stop at the refuge (-inf where there is none); only
-        the first three (3, C, T) when there is no refuge."""
+               refuge_s: float | None, emergency: bool = False) -> np.ndarray:
+        """Centre positions (P, C, T) of each candidate held for one step ``dt`` and then: full
+        acceleration (go), the comfortable stop, and full acceleration then the comfortable
+        stop at the refuge (-inf where there is none; left out when there is no refuge); or,
+        with ``emergency``, only the emergency stop at a_min (1, C, T). Every row depends on
+        its own candidate and continuation alone, so any subset is computed exactly as in the
+        full stack."""
         ec, pc = self.config.ego, self.config.bireach_plus
         v_max = ec.speed_max_mps
         # the first step as the controller and SUMO take it (ballistic, the speed clipped)
@@ -171,19 +173,24 @@ class BireachPlusPlanner(BireachPlanner):
         n_first = int(np.count_nonzero(t <= dt))  # the times within the first step: a prefix
         held = s0 + (s1 - s0)[:, None] * (t[:n_first] / dt)[None, :]  # t / dt in [0, 1]
         tail = np.maximum(t - dt, 0.0)
-        cont = np.array([ec.accel_max_mps2, -pc.stop_decel_mps2, ec.accel_min_mps2])
+        if emergency:
+            cont = np.array([ec.accel_min_mps2])
+        else:
+            cont = np.array([ec.accel_max_mps2, -pc.stop_decel_mps2])
         after, _ = frs_const_accel(s1[None, :, None], v1[None, :, None], cont[:, None, None],
                                    tail[None, None, :], v_max)
         # The controller brakes in steps: at the step times the positions are the continuous
         # ones until the last, partial step, which SUMO integrates as dt·r/2 (r: the speed left)
         # where the continuous stop takes r²/(2b); that difference comes after the stop.
-        b = -cont[1:, None]
+        brakes = after if emergency else after[1:]
+        b = -cont[-1:, None]
         r = v1[None, :] - np.floor(v1[None, :] / (b * dt) + 1e-12) * (b * dt)
-        extra = 0.5 * dt * r - r * r / (2.0 * b)  # (2, C), >= 0
+        extra = 0.5 * dt * r - r * r / (2.0 * b)  # (1, C), >= 0
         stopped = tail[None, None, :] >= (v1[None, :] / b)[..., None] - 1e-12
-        after[1:] += np.where(stopped, extra[..., None], 0.0) + _STOP_EPS_M
-        after[1] += _STOP_ROOM_M
-        if refuge_s is None:
+        brakes += np.where(stopped, extra[..., None], 0.0) + _STOP_EPS_M
+        if not emergency:
+            after[1] += _STOP_ROOM_M
+        if refuge_s is None or emergency:
             out = after
         else:
             ref = np.full((len(cands), len(t)), -np.inf)
@@ -241,24 +248,39 @@ class BireachPlusPlanner(BireachPlanner):
         cands = np.sort(np.concatenate([self._grid, [nominal, u_d, creep]]))
         cands = cands[np.concatenate([[True], cands[1:] != cands[:-1]])]  # np.unique, cheaper
         t = self._t
-        s = self._plans(ego.s_m, ego.speed_mps, cands, t, dt, refuge(active, clear_of, ego.s_m))
+        refuge_s = refuge(active, clear_of, ego.s_m)
+        g_clear = [g.clear_s for g in active]
+        o_clear = [clear_of[id(g)] for g in active]
+
+        def safe(s: np.ndarray) -> np.ndarray:
+            """Which plans (P, C) stay clear of every hypothesis: of those that could come
+            through a zone, of a leader (every plan follows it, never passes through it) and
+            of a follower (it must not run into the ego from behind before the goal)."""
+            for s_l, v_l, len_l in leaders:
+                np.minimum(s, s_l + v_l * t - 0.5 * (ego.length_m + len_l)
+                           - cfg.desired.idm_min_gap_m, out=s)
+            np.maximum(s, ego.s_m, out=s)
+            ok = plans_clear(s, t, active, agents, ego.s_m, ego.speed_mps, g_clear, o_clear)
+            before_goal = s < goal_c
+            for s_f, v_f, len_f in followers:
+                reach = s_f + v_f * t + 0.5 * (ego.length_m + len_f) + pc.margin_m
+                ok &= ~np.any(before_goal & (reach >= s), axis=-1)
+            return ok
+
+        s = self._plans(ego.s_m, ego.speed_mps, cands, t, dt, refuge_s)
         # without a refuge (the usual case) there is no refuge plan: nothing to check
         has_ref = np.zeros(len(cands), dtype=bool)
-        if len(s) == 4:
-            has_ref = s[3, :, -1] > -np.inf
-            s[3, ~has_ref] = s[1, ~has_ref]
-        for s_l, v_l, len_l in leaders:  # every plan follows a leader, never passes through it
-            np.minimum(s, s_l + v_l * t - 0.5 * (ego.length_m + len_l)
-                       - cfg.desired.idm_min_gap_m, out=s)
-        np.maximum(s, ego.s_m, out=s)
-        ok = plans_clear(s, t, active, agents, ego.s_m, ego.speed_mps,
-                         [g.clear_s for g in active], [clear_of[id(g)] for g in active])
-        before_goal = s < goal_c
-        for s_f, v_f, len_f in followers:  # run into from behind before the goal
-            reach = s_f + v_f * t + 0.5 * (ego.length_m + len_f) + pc.margin_m
-            ok &= ~np.any(before_goal & (reach >= s), axis=-1)
-        go_ok, stop_ok, em_ok = ok[:3]
-        ref_ok = ok[3] & has_ref if len(ok) == 4 else has_ref
+        if len(s) == 3:
+            has_ref = s[2, :, -1] > -np.inf
+            s[2, ~has_ref] = s[1, ~has_ref]
+        ok = safe(s)
+        go_ok, stop_ok = ok[0], ok[1]
+        ref_ok = ok[2] & has_ref if len(ok) == 3 else has_ref
+        # the emergency stop only matters when no comfortable stop is safe: checked only then
+        if stop_ok.any() or ref_ok.any():
+            em_ok = np.zeros(len(cands), dtype=bool)
+        else:
+            em_ok = safe(self._plans(ego.s_m, ego.speed_mps, cands, t, dt, None, True))[0]
         at_line = ego.front_s_m >= route.stop_s - 1.0
 
         def closest(mask: np.ndarray, target: float) -> float:
