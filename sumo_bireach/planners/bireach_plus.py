@@ -156,6 +156,8 @@ class BireachPlusPlanner(BireachPlanner):
                                  pc.n_candidates)
         self._t = np.arange(0.0, pc.horizon_s + 0.5 * pc.check_dt_s, pc.check_dt_s)
         self._t.setflags(write=False)
+        self._gates: list[tuple[Gate, float]] = []  # (gate, where it counts as cleared)
+        self._gates_key: tuple | None = None
 
     def _plans(self, s0: float, v0: float, cands: np.ndarray, t: np.ndarray, dt: float,
                refuge_s: float | None, emergency: bool = False) -> np.ndarray:
@@ -211,13 +213,17 @@ class BireachPlusPlanner(BireachPlanner):
         len_o = cfg.traffic.length_m
         goal_c = (obs.goal_front_s_m if obs.goal_front_s_m is not None else route.length) \
             - 0.5 * ego.length_m
-        gates = gates_for_route(obs.roadmap, route, ego.length_m, ego.width_m, len_o,
-                                cfg.traffic.width_m, pc.margin_m)
-        # an observed vehicle on a merging movement must not reach the ego on the shared lane
-        # before the goal (others never yield); the hidden ones are judged up to the merge
-        # (leading-edge's clearing point), after which the ego sees behind it
-        clear_of = {id(g): (max(goal_c, g.clear_s) if g.merge else g.clear_s) for g in gates}
-        active: list[Gate] = [g for g in gates if ego.s_m < clear_of[id(g)]]
+        key = (id(obs.roadmap), route.movement_id, ego.length_m, ego.width_m, goal_c)
+        if key != self._gates_key:  # the route's gates: the same every step of an episode
+            gates = gates_for_route(obs.roadmap, route, ego.length_m, ego.width_m, len_o,
+                                    cfg.traffic.width_m, pc.margin_m)
+            # an observed vehicle on a merging movement must not reach the ego on the shared
+            # lane before the goal (others never yield); the hidden ones are judged up to the
+            # merge (leading-edge's clearing point), after which the ego sees behind it
+            self._gates = [(g, max(goal_c, g.clear_s) if g.merge else g.clear_s) for g in gates]
+            self._gates_key = key
+        clear_of = {id(g): c for g, c in self._gates}
+        active: list[Gate] = [g for g, c in self._gates if ego.s_m < c]
         # the leading edge of the view upstream of each zone not yet cleared; past a merge's
         # clearing point only observed vehicles still count
         hide = [g for g in active if ego.s_m < g.clear_s]
@@ -245,8 +251,12 @@ class BireachPlusPlanner(BireachPlanner):
                     agents[k].observed.append((s_o, veh.speed_mps))
 
         creep = min(max((pc.creep_speed_mps - ego.speed_mps) / dt, a_min), a_max)
-        cands = np.sort(np.concatenate([self._grid, [nominal, u_d, creep]]))
-        cands = cands[np.concatenate([[True], cands[1:] != cands[:-1]])]  # np.unique, cheaper
+        cands = np.concatenate((self._grid, (nominal, u_d, creep)))
+        cands.sort()
+        keep = np.empty(len(cands), dtype=bool)  # np.unique, cheaper
+        keep[0] = True
+        np.not_equal(cands[1:], cands[:-1], out=keep[1:])
+        cands = cands[keep]
         t = self._t
         refuge_s = refuge(active, clear_of, ego.s_m)
         g_clear = [g.clear_s for g in active]
