@@ -39,9 +39,12 @@ def _last_check(rm, sc, cfg) -> tuple:
     seen: dict[str, tuple] = {}
 
     def watch(s, t, gates, agents, s0, v0, clear_s, observed_clear_s):
-        seen["last"] = (s.copy(), t, list(gates),
-                        [Agents(a.phantom_front_s, a.phantom_speed_mps, list(a.observed))
-                         for a in agents], s0, v0, list(clear_s), list(observed_clear_s))
+        # the step's main check has the go plan first (and the stop plan, and the refuge's);
+        # the emergency stop, checked alone afterwards when no stop is safe, has one plan
+        if len(s) >= 2:
+            seen["last"] = (s.copy(), t, list(gates),
+                            [Agents(a.phantom_front_s, a.phantom_speed_mps, list(a.observed))
+                             for a in agents], s0, v0, list(clear_s), list(observed_clear_s))
         return plans_clear(s, t, gates, agents, s0, v0, clear_s, observed_clear_s)
 
     bp.plans_clear = watch
