@@ -3,8 +3,9 @@
 The sweep: ``networks/synthetic`` plus the first two other networks under ``networks/`` (by
 name; only the synthetic one, built in a temporary folder, when there is no ``networks/``),
 10 scenarios each, root seed 0, each planner on its own through the real sweep path (worker
-pool, journal, fsync), in a temporary results folder. Workers are started and have loaded the
-networks before the clock starts.
+pool, journal, fsync), in a temporary results folder. Workers are started, have imported the
+simulation code (libsumo and the built-in planners included) and loaded the networks before
+the clock starts.
 
 The sweep is repeated ``rounds`` times (default 3). Within a round every planner runs once per
 job count, in an order that rotates from round to round, and ``naive`` always runs: it is the

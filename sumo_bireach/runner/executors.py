@@ -169,16 +169,24 @@ def _death_message(exitcode: int | None) -> str:
 
 @dataclass(frozen=True)
 class _Warmup:
-    """Sent to a worker: import the simulation code and load these networks; answered None."""
+    """Sent to a worker: import the simulation code (libsumo and the built-in planners
+    included) and load these networks; answered None."""
 
     network_paths: tuple[str, ...] = ()
 
 
 def _execute_or_warm(task, config: Config):
     if isinstance(task, _Warmup):
-        from ..network import cached_roadmap
-        from . import episode  # noqa: F401  (the import is the point)
+        # the imports are the point: SUMO's library, the simulation code and every built-in
+        # planner, each a one-off per process
+        import libsumo  # noqa: F401
 
+        from ..network import cached_roadmap
+        from ..planners.registry import KNOWN, planner_class
+        from . import episode  # noqa: F401
+
+        for name in KNOWN:
+            planner_class(name)
         for p in task.network_paths:
             cached_roadmap(p, config.world)
         return None
