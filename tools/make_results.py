@@ -128,6 +128,15 @@ def _sweeps(args, results: Path) -> dict[str, float]:
     return took
 
 
+def _took(t_sweeps: float, elapsed: float) -> str:
+    """How long this regeneration's sweep steps and the rest took (minutes)."""
+    rest = f"the rest (reports, reruns, benchmarks) {(elapsed - t_sweeps) / 60:.1f}"
+    if t_sweeps < 60:
+        return ("This regeneration found every sweep complete (they resume, so none ran again); "
+                f"{rest} minutes.")
+    return f"This regeneration's sweep steps took {t_sweeps / 60:.0f} minutes, {rest} minutes."
+
+
 def _point(rows, label: str):
     """(label, collision, lo, hi, goal, lo, hi) of one planner's rows, for the curve."""
     from sumo_bireach.runner.report import planner_totals
@@ -271,8 +280,7 @@ The headline sweep has {len(main_rows)} runs (74 intersections x {args.scenarios
 of the runs' wall times; the sweeps resume, so this may span several sittings); the side sweeps
 ({args.side_scenarios} scenarios per intersection, {args.reacting_scenarios} for reacting traffic)
 add {core_h['seed1']:.1f} (seed 1) and {core_h['traffic-sumo']:.1f} (reacting traffic)
-core-hours and the curve a little more. This regeneration's sweep steps took
-{t_sweeps / 60:.0f} minutes, the rest {(elapsed - t_sweeps) / 60:.1f}.
+core-hours and the curve a little more. {_took(t_sweeps, elapsed)}
 The raw runs of every sweep are in `docs/data/` (`sumo-bireach report docs/data` rebuilds the
 headline table below byte for byte).
 
