@@ -197,7 +197,6 @@ class _Geometry:
         return fb
 
 
-
 @functools.lru_cache(maxsize=256)
 def _geometry_for(zones: tuple[ConflictZone, ...], route_length_m: float, ds_m: float,
                   reach_m: float) -> _Geometry:

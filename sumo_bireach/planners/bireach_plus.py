@@ -156,7 +156,9 @@ class BireachPlusPlanner(BireachPlanner):
                                  pc.n_candidates)
         self._t = np.arange(0.0, pc.horizon_s + 0.5 * pc.check_dt_s, pc.check_dt_s)
         self._t.setflags(write=False)
-        self._gates: list[tuple[Gate, float]] = []  # (gate, where it counts as cleared)
+        # the route's gates, and where each counts as cleared (by id), per episode
+        self._gates: tuple[Gate, ...] = ()
+        self._clear_of: dict[int, float] = {}
         self._gates_key: tuple | None = None
 
     def _plans(self, s0: float, v0: float, cands: np.ndarray, t: np.ndarray, dt: float,
@@ -220,10 +222,11 @@ class BireachPlusPlanner(BireachPlanner):
             # an observed vehicle on a merging movement must not reach the ego on the shared
             # lane before the goal (others never yield); the hidden ones are judged up to the
             # merge (leading-edge's clearing point), after which the ego sees behind it
-            self._gates = [(g, max(goal_c, g.clear_s) if g.merge else g.clear_s) for g in gates]
-            self._gates_key = key
-        clear_of = {id(g): c for g, c in self._gates}
-        active: list[Gate] = [g for g, c in self._gates if ego.s_m < c]
+            self._clear_of = {id(g): max(goal_c, g.clear_s) if g.merge else g.clear_s
+                              for g in gates}
+            self._gates, self._gates_key = gates, key
+        clear_of = self._clear_of
+        active: list[Gate] = [g for g in self._gates if ego.s_m < clear_of[id(g)]]
         # the leading edge of the view upstream of each zone not yet cleared; past a merge's
         # clearing point only observed vehicles still count
         hide = [g for g in active if ego.s_m < g.clear_s]

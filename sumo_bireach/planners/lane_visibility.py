@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._arrays import ramp
 from ..geometry.visibility import Visibility
 from ..network import Movement
 
@@ -107,7 +108,6 @@ class _EdgeWindows:
     s_before: np.ndarray  # (W,) m
     first: np.ndarray  # (W,) start of each window in pts
     nonempty: np.ndarray  # (W,) bool
-    pos: np.ndarray  # (P,) 0 .. P-1
     ds: float
 
     def edges(self, vis: Visibility) -> list[float]:
@@ -116,7 +116,7 @@ class _EdgeWindows:
         out = np.where(self.nonempty, self.k_start * ds,
                        np.maximum(np.minimum(self.s_before, self.k_end * ds), 0.0))
         if len(self.pts):
-            hidden = np.where(vis.visible(self.pts), -1, self.pos)
+            hidden = np.where(vis.visible(self.pts), -1, ramp(len(self.pts)))
             last = np.maximum.reduceat(hidden, self.first[self.nonempty])  # last hidden cell
             k = np.flatnonzero(self.nonempty)[last >= 0]
             last = last[last >= 0] - self.first[k]
@@ -139,8 +139,7 @@ def _windows(movements: tuple[Movement, ...], s_before: tuple[float, ...], reach
     n = k_end - k_start
     first = np.concatenate([[0], np.cumsum(n)[:-1]]).astype(np.int64)
     allpts = np.concatenate(pts) if pts else np.zeros((0, 2))
-    out = _EdgeWindows(allpts, k_start, k_end, np.array(s_before, dtype=float), first, n > 0,
-                       np.arange(len(allpts)), ds)
-    for arr in (out.pts, out.k_start, out.k_end, out.s_before, out.first, out.nonempty, out.pos):
+    out = _EdgeWindows(allpts, k_start, k_end, np.array(s_before, dtype=float), first, n > 0, ds)
+    for arr in (out.pts, out.k_start, out.k_end, out.s_before, out.first, out.nonempty):
         arr.flags.writeable = False
     return out
