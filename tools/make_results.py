@@ -137,12 +137,10 @@ def _took(t_sweeps: float, elapsed: float) -> str:
     return f"This regeneration's sweep steps took {t_sweeps / 60:.0f} minutes, {rest} minutes."
 
 
-def _point(rows, label: str):
-    """(label, collision, lo, hi, goal, lo, hi) of one planner's rows, for the curve."""
-    from sumo_bireach.runner.report import planner_totals
+def _point(st: dict, label: str):
+    """(label, collision, lo, hi, goal, lo, hi) of one planner's totals, for the curve."""
     from sumo_bireach.runner.stats import wilson
 
-    st = planner_totals(rows)
     g_lo, g_hi = wilson(st["goals"], st["finished"])
     return (label, st["collision_rate"], st["collision_rate_lo"], st["collision_rate_hi"],
             st["goal_rate"], g_lo, g_hi)
@@ -160,12 +158,12 @@ def _curve(results: Path, main: list[dict[str, str]], side: int) -> tuple[str, l
                     and int(r["scenario_index"]) < side]
         else:
             rows = _rows(results / f"curve-vh{v}")
-        p = _point(rows, f"{v} m/s")
+        st = planner_totals(rows)
+        p = _point(st, f"{v} m/s")
         points.append(p)
         timeouts = sum(r["outcome"] == "timeout" for r in rows) / max(1, len(rows))
-        terminal = planner_totals(rows)["mean_terminal_speed_mps"]
         lines.append(f"| {v} | {len(rows)} | {_pct(p[1])} [{_pct(p[2])}, {_pct(p[3])}] "
-                     f"| {_pct(p[4])} | {_pct(timeouts)} | {terminal:.2f} |")
+                     f"| {_pct(p[4])} | {_pct(timeouts)} | {st['mean_terminal_speed_mps']:.2f} |")
     table = ("| hidden-vehicle speed (m/s) | runs | collision rate (%) [95% CI] | goal rate (%) "
              "| timeout rate (%) | mean terminal speed (m/s) |\n|---:|---:|---:|---:|---:|---:|\n"
              + "\n".join(lines) + "\n")

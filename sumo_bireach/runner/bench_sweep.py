@@ -21,7 +21,7 @@ count, each the median over the rounds:
   workers at the end of the sweep included);
 - the speedup from 1 to 2 jobs (the ratio of the medians of sims_per_s).
 
-Every measurement starts fresh workers (warmed up on the networks only), so none finds the
+Every measurement starts fresh workers (warmed up as above, nothing more), so none finds the
 per-route caches (conflict zones, overlap tables) of an earlier one: each is the cost of a
 10-scenario sweep from scratch, which a long sweep amortises further.
 """
@@ -99,9 +99,8 @@ def run_bench(config: Config, planners: list[str] | None = None,
     records = []
     for planner in timed:
         for jobs in jobs_list:
-            runs, base = per[(planner, jobs)], per[(BASELINE, jobs)]
-            core = [r["core_s"] / r["sims"] if r["sims"] else np.nan for r in runs]
-            base_core = [r["core_s"] / r["sims"] if r["sims"] else np.nan for r in base]
+            runs = per[(planner, jobs)]
+            core, base_core = _core_per_sim(runs), _core_per_sim(per[(BASELINE, jobs)])
             sims = runs[0]["sims"]
             records.append({
                 "planner": planner, "jobs": jobs, "sims": sims, "rounds": rounds,
@@ -122,6 +121,11 @@ def run_bench(config: Config, planners: list[str] | None = None,
         if r["jobs"] != jobs_list[0] and b and b["sims_per_s"] and r["sims_per_s"]:
             r[f"speedup_vs_jobs_{jobs_list[0]}"] = round(r["sims_per_s"] / b["sims_per_s"], 3)
     return records, [n.name for n in nets]
+
+
+def _core_per_sim(runs: list[dict]) -> list[float]:
+    """Each round's CPU seconds per simulation (NaN for a round with none)."""
+    return [r["core_s"] / r["sims"] if r["sims"] else np.nan for r in runs]
 
 
 def _median(values: list[float], digits: int) -> float | None:
