@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .caches import register
+
 _RAMP = np.arange(0, dtype=np.intp)
 
 
@@ -16,3 +18,11 @@ def ramp(n: int) -> np.ndarray:
         grown.setflags(write=False)
         _RAMP = grown
     return _RAMP[:n]
+
+
+def _clear_ramp() -> None:
+    global _RAMP
+    _RAMP = np.arange(0, dtype=np.intp)
+
+
+register(f"{__name__}.ramp", _clear_ramp)

@@ -27,10 +27,10 @@ from .config import Config
 from .geometry.visibility import Visibility
 from .network import Lane, Movement, RoadMap
 from .planners.base import Command, EgoObs, Observation, Planner, TrueVehicle, VehicleObs
-from .planners.conflicts import ConflictZone, zones_for_route
-from .planners.desired import desired_accel, desired_for, idm_accel, leader_ahead
-from .planners.lane_visibility import PathVisibility, path_visibility
 from .planners.registry import ENTRY_POINT_GROUP
+from .planners.shared.conflicts import ConflictZone, zones_for_route
+from .planners.shared.desired import desired_accel, desired_for, idm_accel, leader_ahead
+from .planners.shared.lane_visibility import PathVisibility, path_visibility
 
 __all__ = [
     "Command", "Config", "ConflictZone", "ENTRY_POINT_GROUP", "EgoObs", "Lane", "Movement",

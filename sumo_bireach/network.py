@@ -19,6 +19,7 @@ import shapely
 from shapely.geometry import LineString, Polygon, box
 from shapely.ops import unary_union
 
+from .caches import cache
 from .config import Occluders, WorldConfig
 from .errors import InputError
 from .geometry.path import Path as CurvePath
@@ -252,7 +253,7 @@ def load_roadmap(folder: str | Path, world: WorldConfig | None = None) -> RoadMa
     return _build_roadmap(folder.resolve(), meta, world)
 
 
-@functools.lru_cache(maxsize=8)
+@cache(maxsize=8)
 def _cached(folder: str, occluders: str, buffer_m: float) -> RoadMap:
     return load_roadmap(folder, WorldConfig(occluders=Occluders(occluders), buffer_m=buffer_m))
 

@@ -5,15 +5,15 @@ No SUMO_HOME is needed: the pip wheel brings SUMO and says where it is.
 
 from __future__ import annotations
 
-import functools
 import os
 import shutil
 from importlib import metadata
 
+from .caches import cache
 from .errors import SumoError
 
 
-@functools.cache
+@cache(maxsize=None)
 def sumo_home() -> str:
     """The SUMO installation directory (the eclipse-sumo wheel's, else $SUMO_HOME)."""
     try:
@@ -27,7 +27,7 @@ def sumo_home() -> str:
         return home
 
 
-@functools.cache
+@cache(maxsize=None)
 def tool_path(name: str) -> str:
     """Absolute path of a SUMO binary such as 'netconvert', 'polyconvert' or 'sumo'."""
     candidate = os.path.join(sumo_home(), "bin", name)
@@ -39,7 +39,7 @@ def tool_path(name: str) -> str:
     raise SumoError(f"SUMO binary {name!r} not found under {sumo_home()}")
 
 
-@functools.cache
+@cache(maxsize=None)
 def sumo_version() -> str:
     """The SUMO version string, e.g. '1.28.0' (from the installed wheel's metadata)."""
     for dist in ("eclipse-sumo", "libsumo"):

@@ -15,9 +15,9 @@ from sumo_bireach.geometry.visibility import compute_visibility
 from sumo_bireach.network import load_roadmap
 from sumo_bireach.planners.base import EgoObs, Observation, VehicleObs
 from sumo_bireach.planners.bireach import BireachPlanner
-from sumo_bireach.planners.conflicts import zones_for_route
-from sumo_bireach.planners.desired import desired_accel, idm_accel
-from sumo_bireach.planners.lane_visibility import path_visibility
+from sumo_bireach.planners.shared.conflicts import zones_for_route
+from sumo_bireach.planners.shared.desired import desired_accel, idm_accel
+from sumo_bireach.planners.shared.lane_visibility import path_visibility
 from sumo_bireach.runner.episode import run_episode
 from sumo_bireach.scenario import EgoSpec, OtherSpec, Scenario, generate_scenario, timed_other
 

@@ -16,8 +16,8 @@ from sumo_bireach.geometry.visibility import compute_visibility
 from sumo_bireach.network import load_roadmap
 from sumo_bireach.planners.base import EgoObs, Observation, VehicleObs
 from sumo_bireach.planners.bireach_plus import BireachPlusPlanner
-from sumo_bireach.planners.leading_edge import gates_for_route
-from sumo_bireach.planners.occluded_particles import overlap_tables
+from sumo_bireach.planners.shared.gates import gates_for_route
+from sumo_bireach.planners.shared.overlap import overlap_tables
 from sumo_bireach.runner.episode import run_episode
 from sumo_bireach.scenario import EgoSpec, Scenario, timed_other
 
@@ -209,7 +209,7 @@ def test_leading_edges_within_is_the_nearest_hidden_point_of_each_window(rm):
     PathVisibility.leading_edge where the window covers the whole path upstream, and otherwise
     the downstream end of the nearest hidden cell in the window (its start if none is hidden),
     on the buffered synthetic map seen from points along every route."""
-    from sumo_bireach.planners.lane_visibility import leading_edges_within, path_visibility
+    from sumo_bireach.planners.shared.lane_visibility import leading_edges_within, path_visibility
 
     rng = np.random.default_rng(5)
     movements = list(rm.movements.values())

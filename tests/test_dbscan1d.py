@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from threadpoolctl import threadpool_limits
 
-from sumo_bireach.planners import dbscan1d as dbscan1d_module
-from sumo_bireach.planners.dbscan1d import dbscan_1d, dbscan_1d_sklearn
+from sumo_bireach.planners.shared import dbscan1d as dbscan1d_module
+from sumo_bireach.planners.shared.dbscan1d import dbscan_1d, dbscan_1d_sklearn
 
 EPS = 0.2
 
@@ -490,7 +490,7 @@ def test_ascending_fast_path_matches_general_path_and_sklearn(kind):
 
 @pytest.mark.unit
 def test_ascending_fast_path_on_bireach_input():
-    from sumo_bireach.planners.particles import resample, sample_actions
+    from sumo_bireach.planners.shared.particles import resample, sample_actions
 
     rng = np.random.default_rng(0)
     a = sample_actions(rng, None, 2000, 0.3, 0.1, -8.0, 2.0)

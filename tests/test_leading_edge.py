@@ -14,17 +14,11 @@ from sumo_bireach.errors import ConfigError
 from sumo_bireach.geometry.visibility import compute_visibility
 from sumo_bireach.network import load_roadmap
 from sumo_bireach.planners.base import EgoObs, Observation
-from sumo_bireach.planners.conflicts import GRID_M
-from sumo_bireach.planners.desired import desired_accel
-from sumo_bireach.planners.leading_edge import (
-    Agents,
-    Gate,
-    LeadingEdgePlanner,
-    admissible,
-    gates_for_route,
-    leader_safe,
-)
-from sumo_bireach.planners.occluded_particles import OverlapTable
+from sumo_bireach.planners.leading_edge import LeadingEdgePlanner, admissible, leader_safe
+from sumo_bireach.planners.shared.conflicts import GRID_M
+from sumo_bireach.planners.shared.desired import desired_accel
+from sumo_bireach.planners.shared.gates import Agents, Gate, gates_for_route
+from sumo_bireach.planners.shared.overlap import OverlapTable
 from sumo_bireach.runner.episode import run_episode
 from sumo_bireach.scenario import EgoSpec, OtherSpec, Scenario, timed_other
 
@@ -323,7 +317,7 @@ def test_plans_clear_agrees_with_its_definition_on_random_plans(rm, seed):
     """The vectorised check (all zones at once, the upper ends of the overlap intervals only
     where observed vehicles need them) decides exactly as the definition does, on every gate of
     a real network's busiest routes, for random plans, phantoms and observed vehicles."""
-    from sumo_bireach.planners.leading_edge import plans_clear
+    from sumo_bireach.planners.shared.gates import plans_clear
 
     rng = np.random.default_rng(seed)
     outcomes = np.zeros(2, dtype=int)  # plans found not clear, clear

@@ -17,16 +17,16 @@ from sumo_bireach.geometry.path import Path as CurvePath
 from sumo_bireach.geometry.visibility import compute_visibility
 from sumo_bireach.network import Movement, load_roadmap
 from sumo_bireach.planners.base import EgoObs, Observation
-from sumo_bireach.planners.conflicts import GRID_M
-from sumo_bireach.planners.desired import desired_accel
-from sumo_bireach.planners.lane_visibility import PathVisibility, path_visibility
 from sumo_bireach.planners.occluded_particles import (
     OccludedParticlesPlanner,
     count_overlaps,
     near_table,
-    overlap_tables,
     sample_phantoms,
 )
+from sumo_bireach.planners.shared.conflicts import GRID_M
+from sumo_bireach.planners.shared.desired import desired_accel
+from sumo_bireach.planners.shared.lane_visibility import PathVisibility, path_visibility
+from sumo_bireach.planners.shared.overlap import overlap_tables
 from sumo_bireach.runner.episode import run_episode
 from sumo_bireach.scenario import EgoSpec, OtherSpec, Scenario, timed_other
 

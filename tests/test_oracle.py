@@ -16,8 +16,13 @@ from sumo_bireach.geometry.footprint import (
     rectangle_corners,
 )
 from sumo_bireach.network import load_roadmap
-from sumo_bireach.planners.oracle import known_others, plan_from, search_settings
-from sumo_bireach.planners.st_search import obstacles, replay
+from sumo_bireach.planners.shared.st_search import (
+    known_others,
+    obstacles,
+    plan_from,
+    replay,
+    search_settings,
+)
 from sumo_bireach.runner.episode import run_episode, scenario_truth
 from sumo_bireach.runner.feasibility import compute_feasibility, scenario_plan
 from sumo_bireach.scenario import EgoSpec, OtherSpec, Scenario, generate_scenario

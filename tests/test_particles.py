@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from sumo_bireach.config import Clusterer
-from sumo_bireach.planners.dbscan1d import dbscan_1d, dbscan_1d_sklearn
-from sumo_bireach.planners.particles import (
+from sumo_bireach.planners.shared.dbscan1d import dbscan_1d, dbscan_1d_sklearn
+from sumo_bireach.planners.shared.particles import (
     combined_weight,
     desired_weight,
     frs_const_accel,

@@ -8,13 +8,14 @@ approximation of the exact region with at most one bin of angular error.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property, lru_cache
+from functools import cached_property
 
 import numpy as np
 import shapely
 from numpy.typing import ArrayLike
 
 from .._arrays import ramp
+from ..caches import cache
 
 _TWO_PI = 2.0 * np.pi
 # Radii are kept strictly positive so the star polygon stays simple (valid).
@@ -24,7 +25,7 @@ _MIN_RADIUS_M = 1e-6
 _DEGENERATE_REL = 1e-6
 
 
-@lru_cache(maxsize=8)
+@cache(maxsize=8)
 def _bin_edges(n_bins: int) -> tuple[np.ndarray, np.ndarray]:
     """cos and sin of the unwrapped bin edges -pi + k*2pi/B, k in [0, 2B)."""
     k = np.arange(2 * n_bins) % n_bins  # fold so edge k and k + B are bit-identical
@@ -134,7 +135,7 @@ def segments_from_geometry(geom: shapely.Geometry, tolerance_m: float = 0.0) -> 
     return segs[np.any(segs[:, :2] != segs[:, 2:], axis=1)]
 
 
-@lru_cache(maxsize=8)
+@cache(maxsize=8)
 def _edge_table(n_bins: int) -> np.ndarray:
     """Rows cos, sin of _bin_edges (2, 2B), to gather both at once."""
     table = np.stack(_bin_edges(n_bins))
@@ -142,7 +143,7 @@ def _edge_table(n_bins: int) -> np.ndarray:
     return table
 
 
-@lru_cache(maxsize=16)
+@cache(maxsize=16)
 def _filled(n: int, value: float, dtype: type) -> np.ndarray:
     """A read-only array of n copies of value, to copy from (faster than np.full)."""
     arr = np.full(n, value, dtype=dtype)
@@ -150,7 +151,7 @@ def _filled(n: int, value: float, dtype: type) -> np.ndarray:
     return arr
 
 
-@lru_cache(maxsize=8)
+@cache(maxsize=8)
 def _bin_of(n_bins: int) -> np.ndarray:
     """Bin of each unwrapped index k in [0, 2B), k mod B; index -1 (the last) gives B - 1."""
     table = np.arange(2 * n_bins, dtype=np.intp) % n_bins
@@ -158,7 +159,7 @@ def _bin_of(n_bins: int) -> np.ndarray:
     return table
 
 
-@lru_cache(maxsize=16)
+@cache(maxsize=16)
 def _edge_vehicle(n_edges: int) -> np.ndarray:
     """Vehicle index of each of the 4 M vehicle edges, i // 4."""
     table = np.arange(n_edges, dtype=np.intp) >> 2

@@ -1,11 +1,12 @@
 """``bireach-plus`` (SPEC §7): bireach's risk assessment, and a commitment rule beyond the paper.
 
-Ours, not the paper's. Every step it runs :class:`~sumo_bireach.planners.bireach.BireachPlanner`
-unchanged (particles, FRS, BRS with the observed-vehicle rule, w_s, eqs. 11-13, DBSCAN): its
-command is the *nominal* one and its risk regions are what ``explain`` shows. Then a commitment
-gate decides whether the ego may take that command:
+Ours, not the paper's. Every step it runs bireach's particle filter unchanged
+(:class:`~sumo_bireach.planners.shared.reachability.BidirectionalReachability`: particles, FRS,
+BRS with the observed-vehicle rule, w_s, eqs. 11-13, DBSCAN, with the ``bireach`` section's
+numbers): its command is the *nominal* one and its risk regions are what ``explain`` shows.
+Then a commitment gate decides whether the ego may take that command:
 
-- **Per-zone commitment.** For each conflict zone still ahead (leading-edge's gates and overlap
+- **Per-zone commitment.** For each conflict zone still ahead (the shared gates and overlap
   tables, with both footprints placed as SUMO places them: front on the lane, heading along the
   chord from the back; the path point with the segment's heading is up to a metre off at a
   corner on a tight turn), the hypotheses that could arrive there: the whole set hidden
@@ -43,16 +44,18 @@ movement at fixed cells and checks a fixed number of candidates over a fixed hor
 from __future__ import annotations
 
 from collections.abc import Iterator, Mapping
-from typing import Any
+from dataclasses import dataclass, field
+from typing import Any, NamedTuple
 
 import numpy as np
 
-from .base import Command, Observation
-from .bireach import BireachPlanner
-from .lane_visibility import leading_edges_within
-from .leading_edge import Agents, Gate, gates_for_route, plans_clear
-from .naive import candidate_zones
-from .particles import frs_const_accel
+from ..network import Movement
+from .base import Command, EgoObs, Observation, Planner
+from .shared.conflicts import candidate_zones
+from .shared.gates import Agents, Gate, gates_for_route, plans_clear
+from .shared.lane_visibility import leading_edges_within
+from .shared.particles import frs_const_accel
+from .shared.reachability import BidirectionalReachability
 
 # Added to the stop plans' positions (m) beyond their exact stepped stop: rounding only.
 _STOP_EPS_M = 1e-3
@@ -143,92 +146,148 @@ def refuge_positions(s1: np.ndarray, v1: np.ndarray, tail: np.ndarray, target: f
     return s, ok[:, 0]
 
 
-class BireachPlusPlanner(BireachPlanner):
+class Plans(NamedTuple):
+    """Centre positions (C, T) of each candidate held for one step and then: full acceleration
+    (``go``), the comfortable stop (``stop``), and full acceleration then the comfortable stop at
+    the refuge (``refuge``: -inf for a candidate that cannot stop there; None without a
+    refuge)."""
+
+    go: np.ndarray
+    stop: np.ndarray
+    refuge: np.ndarray | None
+
+
+@dataclass
+class Threats:
+    """Who may meet the ego at this step: the gates not yet cleared (``active``) with who may
+    come through each (``agents``), the leading edge of the view upstream of each (``phantoms``:
+    the other movement and the hidden set's front centre), and observed vehicles on the ego's own
+    lanes ahead (``leaders``) and behind (``followers``) as (centre s, speed, length)."""
+
+    active: list[Gate]
+    agents: list[Agents]
+    phantoms: list[tuple[Movement, float]]
+    leaders: list[tuple[float, float, float]] = field(default_factory=list)
+    followers: list[tuple[float, float, float]] = field(default_factory=list)
+
+
+@dataclass
+class Verdicts:
+    """Per candidate (C,) bool: go-safe, stop-safe, refuge-safe and (checked only when no
+    comfortable stop is safe) emergency-stop-safe."""
+
+    go: np.ndarray
+    stop: np.ndarray
+    refuge: np.ndarray
+    emergency: np.ndarray
+
+    @property
+    def any_stop(self) -> bool:
+        """Whether some stop (comfortable, emergency or at the refuge) stays clear."""
+        return bool(self.stop.any() or self.emergency.any() or self.refuge.any())
+
+
+class BireachPlusPlanner(Planner):
     """bireach's risk assessment with the commitment gate; see the module docstring."""
 
     name = "bireach-plus"
 
     def __init__(self, config, roadmap, route, rng) -> None:
         super().__init__(config, roadmap, route, rng)
-        pc = config.bireach_plus
+        pc, tr = config.bireach_plus, config.traffic
+        self._reach = BidirectionalReachability(config, config.bireach, roadmap, route, rng)
         # the fixed candidate accelerations and the check times, the same every step
         self._grid = np.linspace(config.ego.accel_min_mps2, config.ego.accel_max_mps2,
                                  pc.n_candidates)
         self._t = np.arange(0.0, pc.horizon_s + 0.5 * pc.check_dt_s, pc.check_dt_s)
         self._t.setflags(write=False)
-        # the route's gates, and where each counts as cleared (by id), per episode
-        self._gates: tuple[Gate, ...] = ()
+        # the route's gates, the same every step of the episode
+        self._gates = gates_for_route(roadmap, route, config.ego.length_m, config.ego.width_m,
+                                      tr.length_m, tr.width_m, pc.margin_m)
+        # where each gate counts as cleared (by id), for the goal the observations carry
         self._clear_of: dict[int, float] = {}
-        self._gates_key: tuple | None = None
+        self._goal_c: float | None = None
 
-    def _plans(self, s0: float, v0: float, cands: np.ndarray, t: np.ndarray, dt: float,
-               refuge_s: float | None, emergency: bool = False) -> np.ndarray:
-        """Centre positions (P, C, T) of each candidate held for one step ``dt`` and then: full
-        acceleration (go), the comfortable stop, and full acceleration then the comfortable
-        stop at the refuge (-inf where there is none; left out when there is no refuge); or,
-        with ``emergency``, only the emergency stop at a_min (1, C, T). Every row depends on
-        its own candidate and continuation alone, so any subset is computed exactly as in the
-        full stack."""
-        ec, pc = self.config.ego, self.config.bireach_plus
-        v_max = ec.speed_max_mps
-        # the first step as the controller and SUMO take it (ballistic, the speed clipped)
+    # --- plans -----------------------------------------------------------------------------
+
+    def _first_step(self, s0: float, v0: float, cands: np.ndarray, dt: float
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Each candidate's first step as the controller and SUMO take it (ballistic, the speed
+        clipped): (s1, v1) at its end (C,), the positions ``held`` (C, n) at the check times
+        within it (a prefix of them) and the times ``tail`` (T,) after it."""
+        t, v_max = self._t, self.config.ego.speed_max_mps
         v1 = np.minimum(np.maximum(v0 + cands * dt, 0.0), v_max)
         s1 = s0 + (v0 + v1) * (0.5 * dt)
-        n_first = int(np.count_nonzero(t <= dt))  # the times within the first step: a prefix
+        n_first = int(np.count_nonzero(t <= dt))
         held = s0 + (s1 - s0)[:, None] * (t[:n_first] / dt)[None, :]  # t / dt in [0, 1]
-        tail = np.maximum(t - dt, 0.0)
-        if emergency:
-            cont = np.array([ec.accel_min_mps2])
-        else:
-            cont = np.array([ec.accel_max_mps2, -pc.stop_decel_mps2])
-        after, _ = frs_const_accel(s1[None, :, None], v1[None, :, None], cont[:, None, None],
-                                   tail[None, None, :], v_max)
-        # The controller brakes in steps: at the step times the positions are the continuous
-        # ones until the last, partial step, which SUMO integrates as dt·r/2 (r: the speed left)
-        # where the continuous stop takes r²/(2b); that difference comes after the stop.
-        brakes = after if emergency else after[1:]
-        b = -cont[-1:, None]
-        r = v1[None, :] - np.floor(v1[None, :] / (b * dt) + 1e-12) * (b * dt)
-        extra = 0.5 * dt * r - r * r / (2.0 * b)  # (1, C), >= 0
-        stopped = tail[None, None, :] >= (v1[None, :] / b)[..., None] - 1e-12
-        brakes += np.where(stopped, extra[..., None], 0.0) + _STOP_EPS_M
-        if not emergency:
-            after[1] += _STOP_ROOM_M
-        if refuge_s is None or emergency:
-            out = after
-        else:
-            ref = np.full((len(cands), len(t)), -np.inf)
+        return s1, v1, held, np.maximum(t - dt, 0.0)
+
+    def _braking(self, s1: np.ndarray, v1: np.ndarray, tail: np.ndarray, decel_mps2: float,
+                 dt: float) -> np.ndarray:
+        """Centre positions (C, T) of braking at ``decel_mps2`` to a stop from (s1, v1), as the
+        controller brakes: in steps, the continuous positions until the last, partial step,
+        which SUMO integrates as dt·r/2 (r: the speed left) where the continuous stop takes
+        r²/(2b); that difference comes after the stop."""
+        after, _ = frs_const_accel(s1[:, None], v1[:, None], -decel_mps2, tail[None, :],
+                                   self.config.ego.speed_max_mps)
+        b = decel_mps2
+        r = v1 - np.floor(v1 / (b * dt) + 1e-12) * (b * dt)
+        extra = 0.5 * dt * r - r * r / (2.0 * b)  # (C,), >= 0
+        stopped = tail[None, :] >= (v1 / b)[:, None] - 1e-12
+        after += np.where(stopped, extra[:, None], 0.0) + _STOP_EPS_M
+        return after
+
+    def _comfort_plans(self, s0: float, v0: float, cands: np.ndarray, dt: float,
+                       refuge_s: float | None) -> Plans:
+        """The go, comfortable-stop and (where there is a refuge) refuge plans of each
+        candidate. Every row depends on its own candidate and continuation alone."""
+        ec, pc = self.config.ego, self.config.bireach_plus
+        s1, v1, held, tail = self._first_step(s0, v0, cands, dt)
+        n_first = held.shape[1]
+        go, _ = frs_const_accel(s1[:, None], v1[:, None], ec.accel_max_mps2, tail[None, :],
+                                ec.speed_max_mps)
+        stop = self._braking(s1, v1, tail, pc.stop_decel_mps2, dt)
+        stop += _STOP_ROOM_M
+        ref = None
+        if refuge_s is not None:
+            ref = np.full((len(cands), len(tail)), -np.inf)
             pos, ok = refuge_positions(s1, v1, tail, refuge_s, ec.accel_max_mps2,
-                                       pc.stop_decel_mps2, v_max)
+                                       pc.stop_decel_mps2, ec.speed_max_mps)
             ref[ok] = pos[ok] + _STOP_BUFFER_M
-            out = np.concatenate([after, ref[None]])
-        out[:, :, :n_first] = held[None]
+            ref[:, :n_first] = held
+        go[:, :n_first] = held
+        stop[:, :n_first] = held
+        return Plans(go, stop, ref)
+
+    def _emergency_plan(self, s0: float, v0: float, cands: np.ndarray, dt: float) -> np.ndarray:
+        """Centre positions (C, T) of each candidate held for one step, then the emergency stop
+        at a_min."""
+        s1, v1, held, tail = self._first_step(s0, v0, cands, dt)
+        out = self._braking(s1, v1, tail, -self.config.ego.accel_min_mps2, dt)
+        out[:, :held.shape[1]] = held
         return out
 
-    def _plan(self, obs: Observation) -> Command:
-        base = super()._plan(obs)
-        cfg, pc = self.config, self.config.bireach_plus
-        ego, route, dt = obs.ego, obs.route, obs.step_s
-        a_min, a_max = cfg.ego.accel_min_mps2, cfg.ego.accel_max_mps2
-        nominal = float(base.accel_mps2)
-        u_d = float(base.explain["u_d"])
-        len_o = cfg.traffic.length_m
-        goal_c = (obs.goal_front_s_m if obs.goal_front_s_m is not None else route.length) \
-            - 0.5 * ego.length_m
-        key = (id(obs.roadmap), route.movement_id, ego.length_m, ego.width_m, goal_c)
-        if key != self._gates_key:  # the route's gates: the same every step of an episode
-            gates = gates_for_route(obs.roadmap, route, ego.length_m, ego.width_m, len_o,
-                                    cfg.traffic.width_m, pc.margin_m)
-            # an observed vehicle on a merging movement must not reach the ego on the shared
-            # lane before the goal (others never yield); the hidden ones are judged up to the
-            # merge (leading-edge's clearing point), after which the ego sees behind it
+    # --- one step --------------------------------------------------------------------------
+
+    def _clearing_points(self, goal_c: float) -> dict[int, float]:
+        """Where each gate counts as cleared (by id): an observed vehicle on a merging movement
+        must not reach the ego on the shared lane before the goal (others never yield); the
+        hidden ones are judged up to the merge (leading-edge's clearing point), after which the
+        ego sees behind it."""
+        if goal_c != self._goal_c:
             self._clear_of = {id(g): max(goal_c, g.clear_s) if g.merge else g.clear_s
-                              for g in gates}
-            self._gates, self._gates_key = gates, key
-        clear_of = self._clear_of
-        active: list[Gate] = [g for g in self._gates if ego.s_m < clear_of[id(g)]]
-        # the leading edge of the view upstream of each zone not yet cleared; past a merge's
-        # clearing point only observed vehicles still count
+                              for g in self._gates}
+            self._goal_c = goal_c
+        return self._clear_of
+
+    def _threats(self, obs: Observation, clear_of: dict[int, float]) -> Threats:
+        """The gates not yet cleared, the hidden set behind the leading edge of the view
+        upstream of each (past a merge's clearing point only observed vehicles still count),
+        and every observed vehicle sorted into the zones it may come through or the ego's own
+        lanes."""
+        cfg, pc = self.config, self.config.bireach_plus
+        ego, route, len_o = obs.ego, obs.route, cfg.traffic.length_m
+        active = [g for g in self._gates if ego.s_m < clear_of[id(g)]]
         hide = [g for g in active if ego.s_m < g.clear_s]
         edges = leading_edges_within(obs.visibility, [g.zone.other for g in hide],
                                      [g.other_last_s + 0.5 * len_o for g in hide],
@@ -237,14 +296,13 @@ class BireachPlusPlanner(BireachPlanner):
         edge_of = {id(g): e - 0.5 * len_o for g, e in zip(hide, edges, strict=True)}
         agents = [Agents(edge_of[id(g)], pc.hidden_speed_mps) if id(g) in edge_of else Agents()
                   for g in active]
-        ph_xy = [(g.zone.other, edge_of[id(g)]) for g in hide]
+        th = Threats(active, agents, [(g.zone.other, edge_of[id(g)]) for g in hide])
         index = {id(g.zone): k for k, g in enumerate(active)}
-        leaders, followers = [], []
         for veh in obs.observed:
             front = route.s_of(veh.lane_id, veh.lane_pos_m)
             if front is not None:  # on the ego's own lanes: ahead or behind it
                 s_v = front - 0.5 * veh.length_m
-                (leaders if s_v > ego.s_m else followers).append(
+                (th.leaders if s_v > ego.s_m else th.followers).append(
                     (s_v, veh.speed_mps, veh.length_m))
                 continue
             for z, s_o in candidate_zones(tuple(g.zone for g in active), veh.lane_id,
@@ -252,83 +310,106 @@ class BireachPlusPlanner(BireachPlanner):
                 k = index[id(z)]
                 if s_o <= active[k].other_last_s:
                     agents[k].observed.append((s_o, veh.speed_mps))
+        return th
 
-        creep = min(max((pc.creep_speed_mps - ego.speed_mps) / dt, a_min), a_max)
+    def _candidates(self, nominal: float, u_d: float, creep: float) -> np.ndarray:
+        """The fixed grid plus the nominal command, u_d and the creep acceleration, ascending
+        and without repeats (np.unique, cheaper)."""
         cands = np.concatenate((self._grid, (nominal, u_d, creep)))
         cands.sort()
-        keep = np.empty(len(cands), dtype=bool)  # np.unique, cheaper
+        keep = np.empty(len(cands), dtype=bool)
         keep[0] = True
         np.not_equal(cands[1:], cands[:-1], out=keep[1:])
-        cands = cands[keep]
-        t = self._t
-        refuge_s = refuge(active, clear_of, ego.s_m)
-        g_clear = [g.clear_s for g in active]
-        o_clear = [clear_of[id(g)] for g in active]
+        return cands[keep]
 
-        def safe(s: np.ndarray) -> np.ndarray:
-            """Which plans (P, C) stay clear of every hypothesis: of those that could come
-            through a zone, of a leader (every plan follows it, never passes through it) and
-            of a follower (it must not run into the ego from behind before the goal)."""
-            for s_l, v_l, len_l in leaders:
-                np.minimum(s, s_l + v_l * t - 0.5 * (ego.length_m + len_l)
-                           - cfg.desired.idm_min_gap_m, out=s)
-            np.maximum(s, ego.s_m, out=s)
-            ok = plans_clear(s, t, active, agents, ego.s_m, ego.speed_mps, g_clear, o_clear)
-            before_goal = s < goal_c
-            for s_f, v_f, len_f in followers:
-                reach = s_f + v_f * t + 0.5 * (ego.length_m + len_f) + pc.margin_m
-                ok &= ~np.any(before_goal & (reach >= s), axis=-1)
-            return ok
+    def _clear(self, s: np.ndarray, th: Threats, ego: EgoObs, goal_c: float,
+               clear_of: dict[int, float]) -> np.ndarray:
+        """Which plans (P, C) of positions ``s`` (P, C, T) stay clear of every hypothesis: of
+        those that could come through a zone, of a leader (every plan follows it, never passes
+        through it) and of a follower (it must not run into the ego from behind before the
+        goal). ``s`` is clipped in place to the leaders and the ego's position."""
+        cfg, pc, t = self.config, self.config.bireach_plus, self._t
+        for s_l, v_l, len_l in th.leaders:
+            np.minimum(s, s_l + v_l * t - 0.5 * (ego.length_m + len_l)
+                       - cfg.desired.idm_min_gap_m, out=s)
+        np.maximum(s, ego.s_m, out=s)
+        ok = plans_clear(s, t, th.active, th.agents, ego.s_m, ego.speed_mps,
+                         [g.clear_s for g in th.active], [clear_of[id(g)] for g in th.active])
+        before_goal = s < goal_c
+        for s_f, v_f, len_f in th.followers:
+            reach = s_f + v_f * t + 0.5 * (ego.length_m + len_f) + pc.margin_m
+            ok &= ~np.any(before_goal & (reach >= s), axis=-1)
+        return ok
 
-        s = self._plans(ego.s_m, ego.speed_mps, cands, t, dt, refuge_s)
-        # without a refuge (the usual case) there is no refuge plan: nothing to check
+    def _verdicts(self, obs: Observation, cands: np.ndarray, th: Threats, goal_c: float,
+                  clear_of: dict[int, float]) -> Verdicts:
+        """Each candidate's go, stop and refuge plans checked at once; the emergency stop only
+        when no comfortable stop is safe (the only time it decides anything)."""
+        ego, dt = obs.ego, obs.step_s
+        plans = self._comfort_plans(ego.s_m, ego.speed_mps, cands, dt,
+                                    refuge(th.active, clear_of, ego.s_m))
+        # without a refuge (the usual case) there is no refuge plan: nothing to check; where a
+        # candidate cannot stop at the refuge its row is the stop plan's, and never counts
         has_ref = np.zeros(len(cands), dtype=bool)
-        if len(s) == 3:
-            has_ref = s[2, :, -1] > -np.inf
-            s[2, ~has_ref] = s[1, ~has_ref]
-        ok = safe(s)
+        stack = [plans.go, plans.stop]
+        if plans.refuge is not None:
+            has_ref = plans.refuge[:, -1] > -np.inf
+            plans.refuge[~has_ref] = plans.stop[~has_ref]
+            stack.append(plans.refuge)
+        ok = self._clear(np.stack(stack), th, ego, goal_c, clear_of)
         go_ok, stop_ok = ok[0], ok[1]
-        ref_ok = ok[2] & has_ref if len(ok) == 3 else has_ref
-        # the emergency stop only matters when no comfortable stop is safe: checked only then
-        if stop_ok.any() or ref_ok.any():
-            em_ok = np.zeros(len(cands), dtype=bool)
-        else:
-            em_ok = safe(self._plans(ego.s_m, ego.speed_mps, cands, t, dt, None, True))[0]
-        at_line = ego.front_s_m >= route.stop_s - 1.0
+        ref_ok = ok[2] & has_ref if plans.refuge is not None else has_ref
+        em_ok = np.zeros(len(cands), dtype=bool)
+        if not (stop_ok.any() or ref_ok.any()):
+            em = self._emergency_plan(ego.s_m, ego.speed_mps, cands, dt)
+            em_ok = self._clear(em[None], th, ego, goal_c, clear_of)[0]
+        return Verdicts(go_ok, stop_ok, ref_ok, em_ok)
+
+    @staticmethod
+    def _mode(v: Verdicts, th: Threats, cands: np.ndarray, nominal: float, u_d: float,
+              creep: float, at_line: bool, a_max: float) -> tuple[str, float]:
+        """The mode (free, committed, escape, commit, refuge, creep, approach, brake) and its
+        acceleration, from the verdicts; see the module docstring."""
 
         def closest(mask: np.ndarray, target: float) -> float:
             return float(cands[mask][np.argmin(np.abs(cands[mask] - target))])
 
-        allowed = go_ok | stop_ok | ref_ok
-        if not active and not followers:
-            mode, accel = "free", nominal
-        elif not active and allowed[cands == nominal].any():
-            mode, accel = "free", nominal  # a follower, but not a threat
-        elif not (stop_ok.any() or em_ok.any() or ref_ok.any()):
+        allowed = v.go | v.stop | v.refuge
+        if not th.active and (not th.followers or allowed[cands == nominal].any()):
+            return "free", nominal  # nothing ahead, and no follower that is a threat
+        if not v.any_stop:
             # inside a zone or committed to one (no stop that stays clear of every
             # hypothesis): never brake there; the go-safe candidate closest to the desired
             # action or the nominal one. A threat from behind: get away, at full acceleration.
-            if followers:
-                mode, accel = "escape", a_max
-            else:
-                mode = "committed"
-                accel = closest(go_ok, max(nominal, u_d)) if go_ok.any() else a_max
-        elif go_ok.any() and at_line:
-            mode, target = "commit", max(nominal, u_d)
-            accel = closest(allowed, target)
-        elif ref_ok.any() and at_line:  # cross to the refuge, and wait there
-            mode = "refuge"
-            accel = closest(ref_ok | stop_ok, max(nominal, u_d))
-        elif not go_ok.any() and at_line and stop_ok.any():
-            mode = "creep"
-            accel = closest(stop_ok, creep)
-        elif allowed.any():
-            mode = "approach"
-            accel = closest(allowed, nominal)
-        else:  # only an emergency stop is left
-            mode = "brake"
-            accel = closest(em_ok, nominal)
+            if th.followers:
+                return "escape", a_max
+            return "committed", closest(v.go, max(nominal, u_d)) if v.go.any() else a_max
+        if v.go.any() and at_line:
+            return "commit", closest(allowed, max(nominal, u_d))
+        if v.refuge.any() and at_line:  # cross to the refuge, and wait there
+            return "refuge", closest(v.refuge | v.stop, max(nominal, u_d))
+        if at_line and v.stop.any():  # no go-safe candidate here
+            return "creep", closest(v.stop, creep)
+        if allowed.any():
+            return "approach", closest(allowed, nominal)
+        return "brake", closest(v.emergency, nominal)  # only an emergency stop is left
+
+    def _plan(self, obs: Observation) -> Command:
+        base = self._reach.step(obs)
+        ec, pc = self.config.ego, self.config.bireach_plus
+        ego, route, dt = obs.ego, obs.route, obs.step_s
+        nominal, u_d = float(base.accel_mps2), float(base.explain["u_d"])
+        goal_c = (obs.goal_front_s_m if obs.goal_front_s_m is not None else route.length) \
+            - 0.5 * ego.length_m
+        clear_of = self._clearing_points(goal_c)
+        th = self._threats(obs, clear_of)
+        creep = min(max((pc.creep_speed_mps - ego.speed_mps) / dt, ec.accel_min_mps2),
+                    ec.accel_max_mps2)
+        cands = self._candidates(nominal, u_d, creep)
+        v = self._verdicts(obs, cands, th, goal_c, clear_of)
+        at_line = ego.front_s_m >= route.stop_s - 1.0
+        mode, accel = self._mode(v, th, cands, nominal, u_d, creep, at_line, ec.accel_max_mps2)
         explain = PlusExplain(base.explain, {
             "mode": mode, "nominal": nominal, "chosen": accel, "candidates": cands,
-            "go_safe": go_ok, "stop_safe": stop_ok, "phantoms": ph_xy})
+            "go_safe": v.go, "stop_safe": v.stop, "phantoms": th.phantoms})
         return Command(accel, risk=base.risk, explain=explain)

@@ -6,8 +6,8 @@ from __future__ import annotations
 
 from ..network import Movement
 from .base import Command, Observation, Planner
-from .conflicts import ConflictZone, zones_for_route
-from .desired import desired_for
+from .shared.conflicts import candidate_zones, zones_for_route
+from .shared.desired import desired_for
 
 
 def occupancy_window(s_now: float, speed: float, s_in: float, s_out: float
@@ -19,27 +19,23 @@ def occupancy_window(s_now: float, speed: float, s_in: float, s_out: float
     return max(0.0, (s_in - s_now) / v), (s_out - s_now) / v
 
 
-def candidate_zones(zones: tuple[ConflictZone, ...], lane_id: str,
-                    lane_pos_m: float, length_m: float) -> list[tuple[ConflictZone, float]]:
-    """The zones of every movement an observed vehicle may be on, with its centre on each."""
-    out = []
-    for z in zones:
-        front = z.other.s_of(lane_id, lane_pos_m)
-        if front is not None:
-            out.append((z, front - 0.5 * length_m))
-    return out
-
-
 class NaivePlanner(Planner):
+    """u_d, braking only for observed vehicles; see the module docstring."""
+
     name = "naive"
+
+    def __init__(self, config, roadmap, route, rng) -> None:
+        super().__init__(config, roadmap, route, rng)
+        ec, tr = config.ego, config.traffic
+        self._zones = zones_for_route(roadmap, route, ec.length_m, ec.width_m, tr.length_m,
+                                      tr.width_m)
 
     def _plan(self, obs: Observation) -> Command:
         cfg = self.config
         ego = obs.ego
         route: Movement = obs.route
         u_d = desired_for(obs, cfg.desired, cfg.ego.accel_min_mps2)
-        zones = zones_for_route(obs.roadmap, route, ego.length_m, ego.width_m,
-                                cfg.traffic.length_m, cfg.traffic.width_m)
+        zones = self._zones
         gap = cfg.naive.time_gap_s
         v_e = max(ego.speed_mps, 1.0)  # a stopped ego would still have to cross at some speed
         accel = u_d

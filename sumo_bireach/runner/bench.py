@@ -37,9 +37,9 @@ from ..config import Config, Occluders, WorldConfig
 from ..errors import BireachError
 from ..network import Movement, RoadMap, load_roadmap
 from ..planners.base import Observation
-from ..planners.conflicts import zones_for_route
-from ..planners.lane_visibility import path_visibility
 from ..planners.registry import available, planner_class
+from ..planners.shared.conflicts import zones_for_route
+from ..planners.shared.lane_visibility import path_visibility
 
 LIGHT_RANGE_M = 1000.0  # the light case sees the whole map: no lane is hidden or out of range
 from ..scenario import EgoSpec, Scenario

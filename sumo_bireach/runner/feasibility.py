@@ -19,8 +19,7 @@ from .. import __version__
 from ..config import Config, TrafficModel
 from ..errors import InputError
 from ..network import RoadMap
-from ..planners.oracle import plan_from
-from ..planners.st_search import Plan
+from ..planners.shared.st_search import Plan, plan_from
 from ..scenario import Scenario
 from .episode import scenario_truth
 

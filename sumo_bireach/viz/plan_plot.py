@@ -17,7 +17,7 @@ from matplotlib.patches import Patch  # noqa: E402
 
 def draw_plan(plan, route, goal_front_s_m: float, ego_length_m: float, path: Path,
               title: str = "", driven: tuple | None = None, dpi: int = 110) -> Path:
-    """Write the s–t figure of ``plan`` (a :class:`~sumo_bireach.planners.st_search.Plan`).
+    """Write the s–t figure of ``plan`` (a :class:`~sumo_bireach.planners.shared.st_search.Plan`).
 
     Args:
         plan: the search's answer, with its obstacles.

@@ -25,8 +25,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..geometry.footprint import rect_pairs_overlap
-from ..network import Movement
+from ...config import Config
+from ...geometry.footprint import rect_pairs_overlap
+from ...network import Movement, RoadMap
+from ..base import TrueVehicle
 
 # Goal and presence comparisons: SUMO's positions are exact to about 1e-6 m.
 _EPS = 1e-9
@@ -362,3 +364,35 @@ def search(route: Movement, ego_front_s_m: float, ego_speed_mps: float, t0_s: fl
                 collision_free_until_s=free_until, ends=ends, blockers=blockers, obstacles=obst,
                 expanded=expanded, search_ms=(time.perf_counter() - w0) * 1e3)
 
+
+# --- the search from the config and the true state (the oracle, the feasibility verdict) ---
+
+
+def search_settings(config: Config) -> SearchSettings:
+    """The search's resolution from the config (SPEC defaults: 18 actions over [-6, 2.5])."""
+    oc, ec = config.oracle, config.ego
+    actions = tuple(float(a) for a in np.linspace(ec.accel_min_mps2, ec.accel_max_mps2,
+                                                  oc.n_actions))
+    return SearchSettings(actions=actions, dt_s=config.sim.step_s, speed_max_mps=ec.speed_max_mps,
+                          margin_m=oc.margin_m, cell_m=oc.cell_m, bin_d_m=oc.bin_d_m,
+                          bin_v_mps=oc.bin_v_mps)
+
+
+def known_others(truth: tuple[TrueVehicle, ...], rm: RoadMap) -> tuple[KnownOther, ...]:
+    """The others' futures in the search's terms (SUMO distances along their movements)."""
+    out = []
+    for o in truth:
+        mv = rm.movements[o.movement_id]
+        out.append(KnownOther(o.vehicle_id, mv, o.speed_mps, o.depart_s,
+                              float(mv.sumo_distance(o.depart_front_s_m)), o.length_m,
+                              o.width_m))
+    return tuple(out)
+
+
+def plan_from(config: Config, rm: RoadMap, route: Movement, truth: tuple[TrueVehicle, ...],
+              front_s_m: float, speed_mps: float, t_s: float, goal_front_s_m: float,
+              ego_length_m: float, ego_width_m: float, explain_blockers: bool = True) -> Plan:
+    """The soonest collision-free plan from an ego state at scenario time ``t_s``."""
+    return search(route, front_s_m, speed_mps, t_s, config.sim.timeout_s, goal_front_s_m,
+                  ego_length_m, ego_width_m, known_others(truth, rm), search_settings(config),
+                  explain_blockers=explain_blockers)

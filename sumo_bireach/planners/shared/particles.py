@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..config import Clusterer
+from ...config import Clusterer
 from .dbscan1d import dbscan_1d, dbscan_1d_sklearn
 
 __all__ = [

@@ -9,17 +9,17 @@ coming from there).
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 
 import numpy as np
 
-from .._arrays import ramp
-from ..geometry.visibility import Visibility
-from ..network import Movement
+from ..._arrays import ramp
+from ...caches import cache
+from ...geometry.visibility import Visibility
+from ...network import Movement
 
 
-@functools.lru_cache(maxsize=4096)
+@cache(maxsize=4096)
 def _cell_midpoints(movement: Movement, ds: float) -> np.ndarray:
     n = max(1, int(np.ceil(movement.length / ds)))
     mid = (np.arange(n) + 0.5) * ds
@@ -124,7 +124,7 @@ class _EdgeWindows:
         return out.tolist()
 
 
-@functools.lru_cache(maxsize=1024)
+@cache(maxsize=1024)
 def _windows(movements: tuple[Movement, ...], s_before: tuple[float, ...], reach_m: float,
              ds: float) -> _EdgeWindows:
     k0, k1, pts = [], [], []

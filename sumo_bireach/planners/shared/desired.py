@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import math
 
-from ..config import DesiredConfig
-from .base import Observation
+from ...config import DesiredConfig
+from ..base import Observation
 
 
 def desired_accel(front_s_m: float, speed_mps: float, stop_s_m: float, cfg: DesiredConfig,

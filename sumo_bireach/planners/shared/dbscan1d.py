@@ -68,7 +68,7 @@ import numbers
 
 import numpy as np
 
-from .._arrays import ramp
+from ..._arrays import ramp
 
 __all__ = ["dbscan_1d", "dbscan_1d_sklearn"]
 

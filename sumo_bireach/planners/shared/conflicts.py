@@ -8,14 +8,14 @@ target of SPEC §6 step 3).
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 
 import numpy as np
 import shapely
 
-from ..geometry.footprint import rectangle_corners
-from ..network import Movement, RoadMap
+from ...caches import cache
+from ...geometry.footprint import rectangle_corners
+from ...network import Movement, RoadMap
 
 GRID_M = 0.25
 
@@ -50,7 +50,7 @@ class _Footprints:
         return mask
 
 
-@functools.lru_cache(maxsize=1024)
+@cache(maxsize=1024)
 def _footprints(rm: RoadMap, movement_id: str, length: float, width: float) -> _Footprints:
     return _Footprints(rm.movements[movement_id], length, width)
 
@@ -62,7 +62,7 @@ def zones_for_route(rm: RoadMap, route: Movement, ego_length_m: float, ego_width
                   round(other_length_m, 6), round(other_width_m, 6))
 
 
-@functools.lru_cache(maxsize=256)
+@cache(maxsize=256)
 def _zones(rm: RoadMap, route_id: str, le: float, we: float, lo: float, wo: float
            ) -> tuple[ConflictZone, ...]:
     route = rm.movements[route_id]
@@ -92,3 +92,14 @@ def _zones(rm: RoadMap, route_id: str, le: float, we: float, lo: float, wo: floa
                                   other_s_in=float(other_fp.grid[omask][0]),
                                   other_s_out=float(other_fp.grid[omask][-1])))
     return tuple(zones)
+
+
+def candidate_zones(zones: tuple[ConflictZone, ...], lane_id: str,
+                    lane_pos_m: float, length_m: float) -> list[tuple[ConflictZone, float]]:
+    """The zones of every movement an observed vehicle may be on, with its centre on each."""
+    out = []
+    for z in zones:
+        front = z.other.s_of(lane_id, lane_pos_m)
+        if front is not None:
+            out.append((z, front - 0.5 * length_m))
+    return out

@@ -1,0 +1,114 @@
+"""Overlap tables: for ego centre positions along its route, the interval of another movement's
+centre positions where the two footprints (placed as SUMO places them) overlap, per conflict
+zone. Shared by the leading-edge rule, the bireach-plus gate and the occluded-particles baseline.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+
+from ...caches import cache
+from ...geometry.footprint import rect_pairs_overlap
+from ...network import Movement, RoadMap
+from .conflicts import GRID_M, ConflictZone, zones_for_route
+
+# Sideways growth (m) of the footprints in the tables: a quarter-metre step along a curved path
+# turns a footprint slightly.
+_CURVE_PAD_M = 0.1
+
+
+@dataclass(frozen=True, eq=False)
+class OverlapTable:
+    """For ego centre positions on a grid along its route: the interval of the other's centre
+    positions on its path (one conflict zone's movement) where the two footprints overlap.
+
+    Computed with rectangle tests of the model footprints (centre on the path, heading of the
+    path), the other's inflated by ``margin_m`` on every side, on grids of GRID_M along both
+    paths; both footprints are grown by half a cell at either end so that no overlap between
+    grid points is lost. Entry k covers ego centres in [s_k, s_k+1] with s_k = ego_s0 + k·GRID_M:
+    the hull of both ends' intervals, widened by one cell, so that a lookup by floor index is
+    never optimistic. No overlap: lo = +inf, hi = -inf.
+    """
+
+    zone: ConflictZone
+    ego_s0: float
+    lo: np.ndarray  # (n,) m
+    hi: np.ndarray  # (n,) m
+
+    def lookup(self, s_e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) for ego centre positions ``s_e`` (any shape); (+inf, -inf) off the table."""
+        k = np.floor((np.asarray(s_e, dtype=float) - self.ego_s0) / GRID_M).astype(np.int64)
+        inside = (k >= 0) & (k < len(self.lo))
+        kc = np.clip(k, 0, len(self.lo) - 1)
+        return np.where(inside, self.lo[kc], np.inf), np.where(inside, self.hi[kc], -np.inf)
+
+    @functools.cached_property
+    def ego_extent(self) -> tuple[float, float]:
+        """First and last ego centre position (m) of any overlap; (inf, -inf) if there is none."""
+        k = np.flatnonzero(self.lo <= self.hi)
+        if not len(k):
+            return np.inf, -np.inf
+        return self.ego_s0 + GRID_M * float(k[0]), self.ego_s0 + GRID_M * float(k[-1] + 1)
+
+
+def overlap_tables(rm: RoadMap, route: Movement, ego_length_m: float, ego_width_m: float,
+                   other_length_m: float, other_width_m: float, margin_m: float,
+                   sumo_pose: bool = True) -> tuple[OverlapTable, ...]:
+    """One table per conflict zone of ``route`` (cached per network, route, sizes and margin).
+
+    Both footprints are placed as SUMO places them (:meth:`Path.vehicle_pose`: front on the
+    path, heading along the chord from the back). ``sumo_pose=False`` places them at the path
+    point with the segment's heading instead, as the baselines did before; on a tight turn the
+    two differ by up to about a metre at a corner and 12° (measured on the committed networks),
+    more than the usual margin. It is kept only for the test that shows this.
+    """
+    return _tables(rm, route.movement_id, round(ego_length_m, 6), round(ego_width_m, 6),
+                   round(other_length_m, 6), round(other_width_m, 6), round(margin_m, 6),
+                   bool(sumo_pose))
+
+
+def _poses(mv: Movement, s: np.ndarray, length: float, sumo_pose: bool
+           ) -> tuple[np.ndarray, np.ndarray]:
+    if sumo_pose:
+        return mv.path.vehicle_pose(s, length)
+    return mv.path.xy(s), mv.path.heading(s)
+
+
+@cache(maxsize=256)
+def _tables(rm: RoadMap, route_id: str, le: float, we: float, lo: float, wo: float, m: float,
+            sumo_pose: bool = True) -> tuple[OverlapTable, ...]:
+    route = rm.movements[route_id]
+    lo_m, wo_m = lo + 2.0 * m, wo + 2.0 * m
+    reach = 0.5 * (np.hypot(le + GRID_M, we + _CURVE_PAD_M)
+                   + np.hypot(lo_m + GRID_M, wo_m + _CURVE_PAD_M))
+    out = []
+    for z in zones_for_route(rm, route, le, we, lo, wo):
+        # the zones come from corridors; the footprints reach up to ``reach`` beyond them
+        e0 = GRID_M * np.floor(max(z.ego_s_in - reach, 0.0) / GRID_M)
+        s_e = np.arange(e0, min(z.ego_s_out + reach, route.length) + 1.5 * GRID_M, GRID_M)
+        s_o = np.arange(max(z.other_s_in - reach, 0.0),
+                        min(z.other_s_out + reach, z.other.length) + GRID_M, GRID_M)
+        (e_xy, e_hd), (o_xy, o_hd) = (_poses(route, s_e, le, sumo_pose),
+                                      _poses(z.other, s_o, lo, sumo_pose))
+        d2 = (np.sum(e_xy * e_xy, axis=1)[:, None] + np.sum(o_xy * o_xy, axis=1)[None, :]
+              - 2.0 * e_xy @ o_xy.T)
+        i, j = np.nonzero(d2 < reach * reach)
+        lo_k = np.full(len(s_e), np.inf)
+        hi_k = np.full(len(s_e), -np.inf)
+        if len(i):
+            # both footprints grown by half a grid cell at either end (and a little sideways for
+            # curved paths): any overlap between grid points shows at the nearest grid points
+            hit = rect_pairs_overlap(e_xy[i], e_hd[i], le + GRID_M, we + _CURVE_PAD_M,
+                                     o_xy[j], o_hd[j], lo_m + GRID_M, wo_m + _CURVE_PAD_M)
+            np.minimum.at(lo_k, i[hit], s_o[j[hit]])
+            np.maximum.at(hi_k, i[hit], s_o[j[hit]])
+        lo_u = np.minimum(lo_k[:-1], lo_k[1:]) - GRID_M
+        hi_u = np.maximum(hi_k[:-1], hi_k[1:]) + GRID_M
+        for arr in (lo_u, hi_u):
+            arr.flags.writeable = False
+        out.append(OverlapTable(z, float(s_e[0]), lo_u, hi_u))
+    return tuple(out)
+
