@@ -10,6 +10,7 @@ the whole build succeeded; outputs are byte-identical from one build to the next
 
 from __future__ import annotations
 
+import functools
 import gzip
 import json
 import math
@@ -40,7 +41,7 @@ from .osm_input import (
     write_buildings_osm,
     write_roads_osm,
 )
-from .plain import read_plain
+from .plain import PlainNet, read_plain
 
 ATTRIBUTION = (
     "Data (c) OpenStreetMap contributors, available under the Open Database License (ODbL 1.0)"
@@ -426,6 +427,152 @@ def _buildings(ctx, box, jdir: Path, net_xml: Path) -> int:
     return text.count("<poly ")
 
 
+@dataclass
+class _Candidate:
+    """A junction with three or more arms: the summary that counts it, its name in the skip list,
+    and (once screened and built) its arms, folder name and the reason it was skipped, if any."""
+
+    junction: str
+    summary: ExtractSummary
+    label: str
+    arms: list[Arm] = field(default_factory=list)
+    name: str | None = None
+    reason: str | None = None
+
+
+def _city_network(city: str, data: OsmData, work: Path, log: Callable[[str], None]) -> PlainNet:
+    """netconvert's city-wide road network of the merged extracts, read back from plain XML."""
+    roads = work / f"{city}.roads.osm"
+    write_roads_osm(data, roads)
+    plain_prefix = work / f"{city}-plain" / city
+    plain_prefix.parent.mkdir()
+    log(f"{city}: netconvert (city-wide network)")
+    run_tool(
+        "netconvert",
+        ["--osm-files", roads.name, "-p", str(plain_prefix), *CITY_NETCONVERT_OPTIONS],
+        cwd=work,
+    )
+    return read_plain(plain_prefix)
+
+
+def _built_with(city: str, files: list[Path], arm_length_m: float, keep_edge: bool) -> str:
+    """The command that rebuilds a city's networks (meta.json 'built_with')."""
+    return " ".join(
+        [
+            "sumo-bireach networks build",
+            *(p.name for p in files),
+            "--city",
+            city,
+            "--arm-length",
+            f"{arm_length_m:g}",
+            *(["--keep-edge"] if keep_edge else []),
+        ]
+    )
+
+
+def _summary_of(data: OsmData, summaries: list[ExtractSummary], ids: list[int]) -> ExtractSummary:
+    """The summary of the first extract holding one of these OSM nodes (the first extract's if
+    none does)."""
+    idx = min((data.node_source[i] for i in ids if i in data.node_source), default=0)
+    return summaries[idx]
+
+
+def _skip_label(junction: str, ids: list[int]) -> str:
+    """A junction's name in the skip list: its SUMO id, with its OSM node id when they differ."""
+    if [str(i) for i in ids] == [junction]:
+        return junction
+    return f"osm {min(ids)} (junction {junction})" if ids else junction
+
+
+def _screen_junctions(
+    ctx: _CityContext, net: PlainNet, summaries: list[ExtractSummary]
+) -> list[_Candidate]:
+    """The cheap topological checks, in a stable order: every junction with three or more arms,
+    counted as found in its extract's summary, with its arms and folder name, or the reason it
+    is skipped."""
+    candidates = []
+    for junction in candidate_junctions(net):
+        seeds = find_arm_seeds(net, junction)
+        if len(seeds) < 3:
+            continue
+        ids = osm_node_ids(junction)
+        summary = _summary_of(ctx.data, summaries, ids)
+        cand = _Candidate(junction, summary, _skip_label(junction, ids))
+        cand.summary.found += 1
+        candidates.append(cand)
+        try:
+            cand.arms = [walk_arm(net, junction, s, ctx.arm_length_m) for s in seeds]
+            _check_arms(cand.arms)
+            if not ids:
+                raise _Skip("junction id carries no OSM node id")
+        except _Skip as skip:
+            cand.reason = str(skip)
+            continue
+        cand.name = f"{ctx.city}-{min(ids)}"
+    return candidates
+
+
+def _try_build(
+    ctx: _CityContext, net: PlainNet, work: Path, stage: Path, cand: _Candidate
+) -> str | None:
+    """Crop and build one junction into stage; the reason it does not qualify, or None."""
+    try:
+        _build_one(ctx, net, cand.junction, cand.arms, cand.name, work, stage)
+    except _Skip as skip:
+        return str(skip)
+    return None
+
+
+def _build_candidates(
+    ctx: _CityContext,
+    net: PlainNet,
+    eligible: list[_Candidate],
+    limit: int | None,
+    work: Path,
+    stage: Path,
+    jobs: int,
+) -> None:
+    """Build the screened junctions `jobs` at a time, in threads (the work is in the SUMO
+    subprocesses), and set the reason of each that does not qualify or comes after `limit`
+    built ones; chunk by chunk, so the result does not depend on `jobs`."""
+    attempt = functools.partial(_try_build, ctx, net, work, stage)
+    qualified = 0
+    with ThreadPoolExecutor(max_workers=jobs) as pool:
+        for start in range(0, len(eligible), jobs):
+            chunk = eligible[start : start + jobs]
+            if limit is not None and qualified >= limit:
+                reasons: list[str | None] = ["over --limit"] * len(chunk)
+            else:
+                reasons = list(pool.map(attempt, chunk))
+            for cand, reason in zip(chunk, reasons, strict=True):
+                if reason is None and limit is not None and qualified >= limit:
+                    shutil.rmtree(stage / cand.name)
+                    reason = "over --limit"
+                if reason is None:
+                    qualified += 1
+                cand.reason = reason
+
+
+def _record(candidates: list[_Candidate]) -> None:
+    """Each junction into its extract's summary, in screening order: built or skipped."""
+    for cand in candidates:
+        if cand.reason is None:
+            cand.summary.built.append(cand.name)
+        else:
+            cand.summary.skipped.append((cand.label, cand.reason))
+
+
+def _nothing_qualified(files: list[Path], summaries: list[ExtractSummary]) -> InputError:
+    """The error for a city none of whose junctions qualifies, with the commonest reasons."""
+    reasons = Counter(r for s in summaries for _, r in s.skipped)
+    found = sum(s.found for s in summaries)
+    detail = ", ".join(f"{n} x {r}" for r, n in reasons.most_common(4))
+    return InputError(
+        f"{', '.join(p.name for p in files)}: no qualifying four-arm junction "
+        f"(found {found} junctions with 3 or more arms{': ' + detail if detail else ''})"
+    )
+
+
 def _build_city(
     city: str,
     files: list[Path],
@@ -437,117 +584,30 @@ def _build_city(
     jobs: int,
     keep_edge: bool = False,
 ) -> list[ExtractSummary]:
+    """Build every qualifying junction of one city's extracts into `stage`; one summary per
+    extract. InputError when none qualifies."""
     log(f"{city}: reading {', '.join(p.name for p in files)}")
     data = read_extracts(files)
-    roads = work / f"{city}.roads.osm"
-    write_roads_osm(data, roads)
-    plain_prefix = work / f"{city}-plain" / city
-    plain_prefix.parent.mkdir()
-    log(f"{city}: netconvert (city-wide network)")
-    run_tool(
-        "netconvert",
-        ["--osm-files", roads.name, "-p", str(plain_prefix), *CITY_NETCONVERT_OPTIONS],
-        cwd=work,
-    )
-    net = read_plain(plain_prefix)
-    built_with = " ".join(
-        [
-            "sumo-bireach networks build",
-            *(p.name for p in files),
-            "--city",
-            city,
-            "--arm-length",
-            f"{arm_length_m:g}",
-            *(["--keep-edge"] if keep_edge else []),
-        ]
-    )
+    net = _city_network(city, data, work, log)
     ctx = _CityContext(
         city,
         data,
         files,
-        built_with,
+        _built_with(city, files, arm_length_m, keep_edge),
         arm_length_m,
         data.building_ways(),
         {p.name: file_sha256(p) for p in files},
         keep_edge,
     )
     summaries = [ExtractSummary(p.name, city) for p in files]
-
-    def summary_of(junction: str) -> ExtractSummary:
-        ids = osm_node_ids(junction)
-        idx = min((data.node_source[i] for i in ids if i in data.node_source), default=0)
-        return summaries[idx]
-
-    # First the cheap topological checks, in a stable order; then the netconvert/polyconvert
-    # work, a few junctions at a time in threads (the work is in the SUMO subprocesses).
-    outcome: dict[str, tuple[ExtractSummary, str, str | None, str | None]] = {}
-    order: list[str] = []
-    eligible: list[tuple[str, list[Arm], str]] = []
-    for junction in candidate_junctions(net):
-        seeds = find_arm_seeds(net, junction)
-        if len(seeds) < 3:
-            continue
-        summ = summary_of(junction)
-        summ.found += 1
-        ids = osm_node_ids(junction)
-        label = (
-            junction
-            if [str(i) for i in ids] == [junction]
-            else (f"osm {min(ids)} (junction {junction})" if ids else junction)
-        )
-        order.append(junction)
-        try:
-            arms = [walk_arm(net, junction, s, arm_length_m) for s in seeds]
-            _check_arms(arms)
-            if not ids:
-                raise _Skip("junction id carries no OSM node id")
-        except _Skip as skip:
-            outcome[junction] = (summ, label, None, str(skip))
-            continue
-        name = f"{city}-{min(ids)}"
-        outcome[junction] = (summ, label, name, None)
-        eligible.append((junction, arms, name))
-
-    def attempt(item: tuple[str, list[Arm], str]) -> str | None:
-        junction, arms, name = item
-        try:
-            _build_one(ctx, net, junction, arms, name, work, stage)
-        except _Skip as skip:
-            return str(skip)
-        return None
-
-    qualified = 0
-    with ThreadPoolExecutor(max_workers=jobs) as pool:
-        for start in range(0, len(eligible), jobs):
-            chunk = eligible[start : start + jobs]
-            if limit is not None and qualified >= limit:
-                reasons: list[str | None] = ["over --limit"] * len(chunk)
-            else:
-                reasons = list(pool.map(attempt, chunk))
-            for (junction, _arms, name), reason in zip(chunk, reasons, strict=True):
-                summ, label, _, _ = outcome[junction]
-                if reason is None and limit is not None and qualified >= limit:
-                    shutil.rmtree(stage / name)
-                    reason = "over --limit"
-                if reason is None:
-                    qualified += 1
-                outcome[junction] = (summ, label, name, reason)
-    for junction in order:
-        summ, label, name, reason = outcome[junction]
-        if reason is None:
-            summ.built.append(name)
-        else:
-            summ.skipped.append((label, reason))
+    candidates = _screen_junctions(ctx, net, summaries)
+    eligible = [c for c in candidates if c.reason is None]
+    _build_candidates(ctx, net, eligible, limit, work, stage, jobs)
+    _record(candidates)
     n_built = sum(len(s.built) for s in summaries)
     log(f"{city}: {n_built} networks built")
     if n_built == 0:
-        reasons = Counter(r for s in summaries for _, r in s.skipped)
-        found = sum(s.found for s in summaries)
-        detail = ", ".join(f"{n} x {r}" for r, n in reasons.most_common(4))
-        raise InputError(
-            f"{', '.join(p.name for p in files)}: no qualifying four-arm junction "
-            f"(found {found} junctions with 3 or more arms{': ' + detail if detail else ''})"
-        )
+        raise _nothing_qualified(files, summaries)
     return summaries
 
 
