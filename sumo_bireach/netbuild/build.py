@@ -11,7 +11,6 @@ the whole build succeeded; outputs are byte-identical from one build to the next
 from __future__ import annotations
 
 import functools
-import gzip
 import json
 import math
 import os
@@ -42,6 +41,7 @@ from .osm_input import (
     write_roads_osm,
 )
 from .plain import PlainNet, read_plain
+from .synthetic import deterministic_xml, write_gzip
 
 ATTRIBUTION = (
     "Data (c) OpenStreetMap contributors, available under the Open Database License (ODbL 1.0)"
@@ -173,23 +173,6 @@ def run_tool(name: str, args: list[str], cwd: Path) -> None:
         errors = [ln for ln in (proc.stderr + proc.stdout).splitlines() if "rror" in ln]
         detail = " | ".join(errors[-3:]) or proc.stderr.strip()[-300:]
         raise SumoError(f"{name} failed: {detail}")
-
-
-_HEADER_COMMENT = re.compile(rb"\A(<\?xml[^>]*\?>\s*)<!--.*?-->\s*", re.DOTALL)
-
-
-def deterministic_xml(data: bytes) -> bytes:
-    """Drop the comment SUMO writes after the XML declaration (date, command line, paths)."""
-    return _HEADER_COMMENT.sub(rb"\1", data, count=1)
-
-
-def write_gzip(path: Path, data: bytes) -> None:
-    """gzip without a file name or a time stamp, so that equal data gives equal bytes."""
-    with (
-        open(path, "wb") as raw,
-        gzip.GzipFile(filename="", mode="wb", fileobj=raw, mtime=0, compresslevel=9) as gz,
-    ):
-        gz.write(data)
 
 
 def write_json(path: Path, obj: dict) -> None:

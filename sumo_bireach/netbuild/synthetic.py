@@ -7,7 +7,6 @@ XML; the output is byte-identical from run to run.
 from __future__ import annotations
 
 import gzip
-import io
 import json
 import re
 import shutil
@@ -26,20 +25,22 @@ LANE_WIDTH_M = 3.5
 _JUNCTION_HALF_M = 5.0
 _ARMS = {"N": (0.0, 1.0), "E": (1.0, 0.0), "S": (0.0, -1.0), "W": (-1.0, 0.0)}
 
-_GENERATED_COMMENT = re.compile(rb"<!-- generated on .*?-->\s*", re.S)
+# The comment SUMO writes after the XML declaration: date, command line, paths.
+_HEADER_COMMENT = re.compile(rb"\A(<\?xml[^>]*\?>\s*)<!--.*?-->\s*", re.DOTALL)
 
 
 def deterministic_xml(data: bytes) -> bytes:
-    """Drop SUMO's 'generated on <date>' comment block so that rebuilt files are identical."""
-    return _GENERATED_COMMENT.sub(b"", data, count=1)
+    """SUMO's XML output without its header comment, so that rebuilt files are identical."""
+    return _HEADER_COMMENT.sub(rb"\1", data, count=1)
 
 
 def write_gzip(path: Path, data: bytes) -> None:
-    """Gzip with no timestamp and no file name in the header (byte-identical rebuilds)."""
-    buf = io.BytesIO()
-    with gzip.GzipFile(filename="", mode="wb", fileobj=buf, mtime=0, compresslevel=9) as gz:
+    """gzip without a file name or a time stamp, so that equal data gives equal bytes."""
+    with (
+        open(path, "wb") as raw,
+        gzip.GzipFile(filename="", mode="wb", fileobj=raw, mtime=0, compresslevel=9) as gz,
+    ):
         gz.write(data)
-    Path(path).write_bytes(buf.getvalue())
 
 
 def _run(cmd: list[str], cwd: Path) -> None:
