@@ -56,16 +56,29 @@ def _nonneg_int(text: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The whole command line: the program's options and one subparser per subcommand."""
     ap = argparse.ArgumentParser(
         prog="sumo-bireach",
         description="Occlusion-aware planning with bidirectional reachability, "
                     "co-simulated with SUMO at real four-way intersections.")
     ap.add_argument("--version", action="version", version=f"sumo-bireach {__version__}")
     sub = ap.add_subparsers(dest="command", required=True)
+    for add in (_add_networks, _add_run, _add_sweep, _add_report, _add_bench, _add_figures,
+                _add_config):
+        add(sub)
+    return ap
 
-    # networks ------------------------------------------------------------------------------
+
+def _add_networks(sub: argparse._SubParsersAction) -> None:
+    """`networks build` (from OSM extracts) and `networks synthetic`."""
     net = sub.add_parser("networks", help="build SUMO networks (from OSM, or the synthetic one)")
     nsub = net.add_subparsers(dest="networks_command", required=True)
+    _add_networks_build(nsub)
+    _add_networks_synthetic(nsub)
+
+
+def _add_networks_build(nsub: argparse._SubParsersAction) -> None:
+    """`networks build`: OSM extracts -> one network folder per four-way junction."""
     b = nsub.add_parser("build", help="OSM extracts -> one SUMO network per four-way junction")
     b.add_argument("extracts", nargs="+", metavar="EXTRACT",
                    help=".osm, .osm.gz, .osm.bz2 or .osm.pbf files (several of one city allowed)")
@@ -79,12 +92,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also build junctions whose arms or buildings reach beyond the "
                         "extract's bounds (default: skipped, their data is incomplete)")
     _common(b)
+
+
+def _add_networks_synthetic(nsub: argparse._SubParsersAction) -> None:
+    """`networks synthetic`: the synthetic intersection."""
     s = nsub.add_parser("synthetic", help="the synthetic intersection (SPEC §2)")
     s.add_argument("-o", "--out", required=True, type=Path, help="output folder")
     s.add_argument("--force", action="store_true", help="replace an existing folder")
     _common(s)
 
-    # run -----------------------------------------------------------------------------------
+
+def _add_run(sub: argparse._SubParsersAction) -> None:
+    """`run`: one scenario with one planner, and what to write about it."""
     r = sub.add_parser("run", help="simulate one scenario with one planner")
     r.add_argument("target", metavar="NETWORK_OR_SCENARIO_FILE",
                    help="a network folder (scenario from --seed/--index) or a scenario .toml")
@@ -104,7 +123,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="write the scenario to a TOML file")
     _common(r)
 
-    # sweep ---------------------------------------------------------------------------------
+
+def _add_sweep(sub: argparse._SubParsersAction) -> None:
+    """`sweep`: scenarios x planners x networks, with its executor and time limit."""
     sw = sub.add_parser("sweep", help="many scenarios x planners x networks, in parallel")
     sw.add_argument("paths", nargs="+", metavar="PATH", help="a networks folder or networks")
     sw.add_argument("--scenarios", type=int, default=1000, help="scenarios per network")
@@ -123,7 +144,9 @@ def build_parser() -> argparse.ArgumentParser:
                          "exceeds it becomes an error row")
     _common(sw)
 
-    # report --------------------------------------------------------------------------------
+
+def _add_report(sub: argparse._SubParsersAction) -> None:
+    """`report`: summary, table and plots of a sweep's runs."""
     rp = sub.add_parser("report", help="summary.csv, table.md and plots from a runs.csv")
     rp.add_argument("results", type=Path, metavar="DIR",
                     help="a sweep's output folder (runs.csv or runs.csv.gz)")
@@ -134,21 +157,38 @@ def build_parser() -> argparse.ArgumentParser:
                     help="print the table's numbers (with intervals) as JSON")
     _common(rp)
 
-    # bench ---------------------------------------------------------------------------------
+
+def _add_bench(sub: argparse._SubParsersAction) -> None:
+    """`bench planners`, `bench feasibility` and `bench sweep`."""
     be = sub.add_parser("bench", help="benchmarks that print their numbers")
     bsub = be.add_subparsers(dest="bench_command", required=True)
+    _add_bench_planners(bsub)
+    _add_bench_feasibility(bsub)
+    _add_bench_sweep(bsub)
+
+
+def _add_bench_planners(bsub: argparse._SubParsersAction) -> None:
+    """`bench planners`: plan() times on recorded observations."""
     bp = bsub.add_parser("planners", help="time plan() on recorded observations")
     bp.add_argument("--planners", type=_csv_list, default=None)
     bp.add_argument("--particles", type=_int_list, default=[500, 2000, 8000])
     bp.add_argument("--calls", type=int, default=200, help="timed calls per case (default 200)")
     bp.add_argument("--json", action="store_true")
     _common(bp)
+
+
+def _add_bench_feasibility(bsub: argparse._SubParsersAction) -> None:
+    """`bench feasibility`: the exact oracle's search time per scenario."""
     bf = bsub.add_parser("feasibility",
                          help="time of the exact oracle's search per scenario")
     bf.add_argument("--scenarios", type=int, default=2,
                     help="scenarios per committed network (default 2)")
     bf.add_argument("--json", action="store_true")
     _common(bf)
+
+
+def _add_bench_sweep(bsub: argparse._SubParsersAction) -> None:
+    """`bench sweep`: simulations per second of a fixed small sweep."""
     bs = bsub.add_parser("sweep", help="simulations per second of a fixed small sweep")
     bs.add_argument("--planners", type=_csv_list, default=None)
     bs.add_argument("--rounds", type=int, default=3,
@@ -156,7 +196,9 @@ def build_parser() -> argparse.ArgumentParser:
     bs.add_argument("--json", action="store_true")
     _common(bs)
 
-    # figures -------------------------------------------------------------------------------
+
+def _add_figures(sub: argparse._SubParsersAction) -> None:
+    """`figures baseline1`: the paper's figures."""
     fg = sub.add_parser("figures", help="the paper's figures")
     fsub = fg.add_subparsers(dest="figures_command", required=True)
     f1 = fsub.add_parser("baseline1", help="Baseline-1 scenarios: bireach vs leading-edge")
@@ -165,11 +207,12 @@ def build_parser() -> argparse.ArgumentParser:
                     help="extra bireach planner seeds per scenario (default 10)")
     _common(f1)
 
-    # config --------------------------------------------------------------------------------
+
+def _add_config(sub: argparse._SubParsersAction) -> None:
+    """`config`: print or write the resolved config."""
     c = sub.add_parser("config", help="print (or write) the resolved config")
     c.add_argument("-o", "--out", type=Path, default=None, help="write to this TOML file")
     _common(c)
-    return ap
 
 
 def _dispatch(args) -> int:
