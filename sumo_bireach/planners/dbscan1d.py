@@ -65,6 +65,7 @@ from __future__ import annotations
 
 import math
 import numbers
+from typing import NamedTuple
 
 import numpy as np
 
@@ -315,6 +316,183 @@ def _dbscan_ascending(x: np.ndarray, eps: float, min_samples: float) -> np.ndarr
     return labels
 
 
+def _checked_input(
+    x: np.ndarray, eps: float, min_samples: float, sample_weight: np.ndarray | None
+) -> tuple[np.ndarray, float, float, np.ndarray | None]:
+    """``dbscan_1d``'s arguments as a float64 vector, two floats and float64 weights (or None);
+    ValueError for a bad shape, ``eps`` or weights (finiteness of ``x`` is checked later)."""
+    x = _as_1d_float(x)
+    eps = float(eps)
+    if not eps > 0.0 or not math.isfinite(eps):
+        raise ValueError(f"eps must be a positive finite float, got {eps}")
+    min_samples = float(min_samples)
+    w = _as_weights(sample_weight, x.shape[0])
+    return x, eps, min_samples, w
+
+
+def _fast_route_applies(x: np.ndarray, w: np.ndarray | None) -> bool:
+    """Ascending (bireach's resampled actions), unweighted, n > 11 and finite ends.
+
+    NaN fails every comparison, so a NaN anywhere fails the ascending test; sorted data is
+    finite iff its two ends are.
+    """
+    return bool(
+        w is None
+        and x.shape[0] > _BRUTE_MAX_N
+        and (x[1:] >= x[:-1]).all()
+        and math.isfinite(x[0])
+        and math.isfinite(x[-1])
+    )
+
+
+class _Distinct(NamedTuple):
+    """The distinct values ``u[0] < ... < u[m-1]`` of the sorted input.
+
+    Duplicates share neighbourhood, core status and label.  ``u[k]`` occupies sorted positions
+    ``pos[k]:pos[k+1]``; ``first[k]`` is the lowest original index holding ``u[k]`` (the one
+    sklearn's index-order loop meets first), None for ascending input, which does not need it.
+    """
+
+    u: np.ndarray
+    pos: np.ndarray
+    first: np.ndarray | None
+    has_dups: bool
+
+
+def _distinct_values(xs: np.ndarray, order: np.ndarray | None) -> _Distinct:
+    """The distinct values of ``xs = x[order]`` (``order`` None: x is ascending, xs is x)."""
+    n = xs.shape[0]
+    dup = xs[1:] == xs[:-1]
+    if not dup.any():
+        return _Distinct(xs, np.arange(n + 1), order, False)
+    is_new = np.empty(n, dtype=bool)
+    is_new[0] = True
+    np.logical_not(dup, out=is_new[1:])
+    starts = np.flatnonzero(is_new)
+    first = None if order is None else np.minimum.reduceat(order, starts)
+    return _Distinct(xs[starts], np.append(starts, n), first, True)
+
+
+def _neighbour_ranges(u: np.ndarray, eps: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(lo, hi)``: the distinct values within ``eps`` of ``u[k]`` are ``u[lo[k]:hi[k]]``.
+
+    ``hi[k]`` is one past the last j with ``(u[j]-u[k])**2 <= eps**2`` (sklearn's KD-tree leaf
+    test; monotone in u[j], so the neighbourhood is a contiguous range).
+    """
+    m = u.shape[0]
+    r2 = eps * eps
+    # First guess: #{j : u[j] <= u[k] + eps}, i.e. searchsorted(u, u + eps, "right"),
+    # computed as a stable merge of the two sorted runs (cheaper than binary searches).
+    # Near exact ties that guess can be off, so check both sides of the boundary with the
+    # exact test and fix the few values where it is.
+    merged = np.argsort(np.concatenate((u, u + eps)), kind="stable")
+    hi = np.flatnonzero(merged >= m) - np.arange(m)
+    u_ext = np.append(u, np.inf)
+    d_in = u_ext[hi - 1] - u
+    d_out = u_ext[hi] - u
+    off = (d_in * d_in > r2) | (d_out * d_out <= r2)
+    if off.any():
+        _fix_upper_bounds(u, hi, r2, np.flatnonzero(off))
+    # The relation is symmetric, so lo[k] = #{j : hi[j] <= k} (first j whose range reaches k).
+    lo = np.cumsum(np.bincount(hi, minlength=m + 1))[:m]
+    return lo, hi
+
+
+def _core_values(
+    x: np.ndarray,
+    w: np.ndarray | None,
+    order: np.ndarray | None,
+    values: _Distinct,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    min_samples: float,
+) -> np.ndarray:
+    """Which distinct values are core: neighbour count (or weight, summed as sklearn sums it)
+    ``>= min_samples``."""
+    pos = values.pos
+    if w is None:
+        strength = pos[hi] - pos[lo] if values.has_dups else hi - lo
+    else:
+        sorted_order = np.arange(x.shape[0]) if order is None else order
+        strength = _window_sums(x, w, sorted_order, pos[lo], pos[hi], min_samples)
+    return strength >= min_samples
+
+
+def _cluster_numbers(
+    comp: np.ndarray, start: np.ndarray, core: np.ndarray, first: np.ndarray | None
+) -> np.ndarray:
+    """Label of each connected component (by number), plus a last entry, the largest intp,
+    where ``comp == -1`` (before the first cluster) maps.
+
+    sklearn numbers clusters in the order its index-order loop meets their first core point;
+    on ascending input (``first`` None) that is left to right, so the number is the label.
+    """
+    big = np.iinfo(np.intp).max
+    if first is None:
+        return np.append(np.arange(int(comp[-1]) + 1, dtype=np.intp), big)
+    start_pos = np.flatnonzero(start)
+    n_comp = start_pos.shape[0]
+    first_core = np.minimum.reduceat(np.where(core, first, big), start_pos)
+    comp_label = np.empty(n_comp + 1, dtype=np.intp)
+    comp_label[np.argsort(first_core)] = np.arange(n_comp)
+    comp_label[n_comp] = big
+    return comp_label
+
+
+def _label_values(
+    core: np.ndarray, lo: np.ndarray, hi: np.ndarray, first: np.ndarray | None
+) -> np.ndarray:
+    """sklearn's label of each distinct value (noise -1), given at least one core value."""
+    m = core.shape[0]
+    # ncore[k] = number of core values before k, so [a, b) holds a core iff ncore[b] > ncore[a].
+    ncore = np.empty(m + 1, dtype=np.intp)
+    ncore[0] = 0
+    np.cumsum(core, out=ncore[1:])
+    ncore_lo = ncore[lo]
+    ncore_k = ncore[:m]
+    # A core value starts a new cluster iff no core value lies in [lo[k], k): consecutive core
+    # values are in one cluster iff they are neighbours.  comp[k] = (#starts <= k) - 1.
+    start = core & (ncore_k == ncore_lo)
+    comp = np.cumsum(start) - 1
+    comp_label = _cluster_numbers(comp, start, core, first)
+    # Value k joins the cluster of the nearest core on its left if one lies in [lo[k], k], and
+    # that of the nearest core on its right if one lies in [k, hi[k]).  The left one is in
+    # cluster comp[k]; on the right at most one cluster starts within [k, hi[k]), so the right
+    # one is in cluster comp[hi[k] - 1] (which is comp[k] when there is no core on the right).
+    # Core values get their own cluster both ways; a border value reachable from two clusters
+    # takes the one sklearn discovers first (the smaller label).
+    left_ok = ncore[1:] > ncore_lo
+    right_ok = ncore[hi] > ncore_k
+    lab_left = comp_label[comp]
+    lab_right = comp_label[comp[hi - 1]]
+    return np.where(left_ok, np.minimum(lab_left, lab_right), np.where(right_ok, lab_right, -1))
+
+
+def _dbscan_general(
+    x: np.ndarray, eps: float, min_samples: float, w: np.ndarray | None
+) -> np.ndarray:
+    """Labels of finite input with n > 11, in any order, weighted or not: neighbourhood ranges
+    on the distinct sorted values, their core status, then their clusters."""
+    n = x.shape[0]
+    # Ascending input (bireach's resampled actions) needs no sort: ``order`` None stands for
+    # the identity permutation, and sklearn's clusters are then numbered left to right.
+    ascending = not (x[1:] < x[:-1]).any()
+    order = None if ascending else np.argsort(x)
+    xs = x if ascending else x[order]
+    values = _distinct_values(xs, order)
+    lo, hi = _neighbour_ranges(values.u, eps)
+    core = _core_values(x, w, order, values, lo, hi, min_samples)
+    if not core.any():
+        return np.full(n, -1, dtype=np.intp)
+    labels_u = _label_values(core, lo, hi, values.first)
+    per_point = np.repeat(labels_u, np.diff(values.pos)) if values.has_dups else labels_u
+    if order is None:
+        return per_point.astype(np.intp, copy=False)
+    labels = np.empty(n, dtype=np.intp)
+    labels[order] = per_point
+    return labels
+
+
 def dbscan_1d(
     x: np.ndarray,
     eps: float,
@@ -329,25 +507,12 @@ def dbscan_1d(
     negative values, which -- as in sklearn -- can stop a neighbour from being core).
     Returns an ``np.intp`` array of length n.  Empty input gives an empty array.
     """
-    x = _as_1d_float(x)
+    x, eps, min_samples, w = _checked_input(x, eps, min_samples, sample_weight)
     n = x.shape[0]
-    eps = float(eps)
-    if not eps > 0.0 or not math.isfinite(eps):
-        raise ValueError(f"eps must be a positive finite float, got {eps}")
-    min_samples = float(min_samples)
-    w = _as_weights(sample_weight, n)
     if n == 0:
         return np.empty(0, dtype=np.intp)
-    # Ascending (bireach's resampled actions) and unweighted: try the fast path.  NaN fails
-    # every comparison, so a NaN anywhere fails the ascending test; sorted data is finite iff
-    # its two ends are.  Non-finite input goes on to the check below.
-    if (
-        w is None
-        and n > _BRUTE_MAX_N
-        and (x[1:] >= x[:-1]).all()
-        and math.isfinite(x[0])
-        and math.isfinite(x[-1])
-    ):
+    # Non-finite input that looks ascending goes on to the check below.
+    if _fast_route_applies(x, w):
         labels = _dbscan_ascending(x, eps, min_samples)
         if labels is not None:
             return labels
@@ -355,101 +520,7 @@ def dbscan_1d(
         raise ValueError("x must be finite")
     if n <= _BRUTE_MAX_N:
         return _dbscan_small(x, eps, min_samples, w)
-
-    r2 = eps * eps
-    # Ascending input (bireach's resampled actions) needs no sort: ``order`` None stands for
-    # the identity permutation, and sklearn's clusters are then numbered left to right.
-    ascending = not (x[1:] < x[:-1]).any()
-    order = None if ascending else np.argsort(x)
-    xs = x if ascending else x[order]
-
-    # Distinct values u[0] < ... < u[m-1]; duplicates share neighbourhood, core status and
-    # label.  u[k] occupies sorted positions pos[k]:pos[k+1]; first[k] is the lowest
-    # original index holding u[k] (the one sklearn's index-order loop meets first; not needed
-    # for ascending input).
-    dup = xs[1:] == xs[:-1]
-    if dup.any():
-        is_new = np.empty(n, dtype=bool)
-        is_new[0] = True
-        np.logical_not(dup, out=is_new[1:])
-        starts = np.flatnonzero(is_new)
-        u = xs[starts]
-        pos = np.append(starts, n)
-        first = None if ascending else np.minimum.reduceat(order, starts)
-    else:
-        starts = None
-        u = xs
-        pos = np.arange(n + 1)
-        first = order
-    m = u.shape[0]
-    idx = np.arange(m)
-
-    # hi[k]: one past the last distinct value j with (u[j]-u[k])**2 <= eps**2 (sklearn's
-    # KD-tree leaf test; monotone in u[j], so the neighbourhood is a contiguous range).
-    # First guess: #{j : u[j] <= u[k] + eps}, i.e. searchsorted(u, u + eps, "right"),
-    # computed as a stable merge of the two sorted runs (cheaper than binary searches).
-    # Near exact ties that guess can be off, so check both sides of the boundary with the
-    # exact test and fix the few values where it is.
-    merged = np.argsort(np.concatenate((u, u + eps)), kind="stable")
-    hi = np.flatnonzero(merged >= m) - idx
-    u_ext = np.append(u, np.inf)
-    d_in = u_ext[hi - 1] - u
-    d_out = u_ext[hi] - u
-    off = (d_in * d_in > r2) | (d_out * d_out <= r2)
-    if off.any():
-        _fix_upper_bounds(u, hi, r2, np.flatnonzero(off))
-    # The relation is symmetric, so lo[k] = #{j : hi[j] <= k} (first j whose range reaches k).
-    lo = np.cumsum(np.bincount(hi, minlength=m + 1))[:m]
-
-    if w is None:
-        strength = hi - lo if starts is None else pos[hi] - pos[lo]
-    else:
-        strength = _window_sums(x, w, np.arange(n) if ascending else order, pos[lo], pos[hi],
-                                min_samples)
-    core = strength >= min_samples
-
-    # ncore[k] = number of core values before k, so [a, b) holds a core iff ncore[b] > ncore[a].
-    ncore = np.empty(m + 1, dtype=np.intp)
-    ncore[0] = 0
-    np.cumsum(core, out=ncore[1:])
-    if ncore[m] == 0:
-        return np.full(n, -1, dtype=np.intp)
-    ncore_lo = ncore[lo]
-    ncore_k = ncore[:m]
-    # A core value starts a new cluster iff no core value lies in [lo[k], k): consecutive core
-    # values are in one cluster iff they are neighbours.  comp[k] = (#starts <= k) - 1.
-    start = core & (ncore_k == ncore_lo)
-    comp = np.cumsum(start) - 1
-    # sklearn numbers clusters in the order its index-order loop meets their first core point
-    # (on ascending input: left to right, so the component number is the label).
-    big = np.iinfo(np.intp).max
-    if ascending:
-        comp_label = np.append(np.arange(int(comp[-1]) + 1, dtype=np.intp), big)
-    else:
-        start_pos = np.flatnonzero(start)
-        n_comp = start_pos.shape[0]
-        first_core = np.minimum.reduceat(np.where(core, first, big), start_pos)
-        comp_label = np.empty(n_comp + 1, dtype=np.intp)
-        comp_label[np.argsort(first_core)] = np.arange(n_comp)
-        comp_label[n_comp] = big  # comp == -1 (before the first cluster) maps here
-    # Value k joins the cluster of the nearest core on its left if one lies in [lo[k], k], and
-    # that of the nearest core on its right if one lies in [k, hi[k]).  The left one is in
-    # cluster comp[k]; on the right at most one cluster starts within [k, hi[k]), so the right
-    # one is in cluster comp[hi[k] - 1] (which is comp[k] when there is no core on the right).
-    # Core values get their own cluster both ways; a border value reachable from two clusters
-    # takes the one sklearn discovers first (the smaller label).
-    left_ok = ncore[1:] > ncore_lo
-    right_ok = ncore[hi] > ncore_k
-    lab_left = comp_label[comp]
-    lab_right = comp_label[comp[hi - 1]]
-    labels_u = np.where(left_ok, np.minimum(lab_left, lab_right), np.where(right_ok, lab_right, -1))
-
-    per_point = labels_u if starts is None else np.repeat(labels_u, np.diff(pos))
-    if ascending:
-        return per_point.astype(np.intp, copy=False)
-    labels = np.empty(n, dtype=np.intp)
-    labels[order] = per_point
-    return labels
+    return _dbscan_general(x, eps, min_samples, w)
 
 
 def dbscan_1d_sklearn(
