@@ -181,16 +181,27 @@ def _first_inc(m: Movement) -> int:
     return m.lanes.index(next(lane for lane in m.lanes if lane.startswith(m.from_edge + "_")))
 
 
-def _read_meta(folder: Path) -> dict:
+def read_meta(folder: str | Path) -> dict:
+    """A network folder's ``meta.json`` as a dict (not checked further).
+
+    Raises:
+        InputError: one line naming the folder or file: no meta.json, a file that cannot be
+            read, not valid JSON, or not a JSON object.
+    """
+    folder = Path(folder)
     meta_path = folder / "meta.json"
     if not meta_path.is_file():
         raise InputError(f"{folder}: not a network folder (no meta.json)")
     try:
-        meta = json.loads(meta_path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"{meta_path}: not valid JSON ({exc.msg})") from None
-    if not isinstance(meta, dict) or "junction_id" not in meta:
-        raise InputError(f"{meta_path}: missing 'junction_id'")
+        text = meta_path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{meta_path}: cannot be read ({exc})") from None
+    try:
+        meta = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{meta_path}: not valid JSON ({exc})") from None
+    if not isinstance(meta, dict):
+        raise InputError(f"{meta_path}: not a JSON object")
     return meta
 
 
@@ -248,7 +259,9 @@ def load_roadmap(folder: str | Path, world: WorldConfig | None = None) -> RoadMa
         raise InputError(f"network folder not found: {folder}")
     if not folder.is_dir():
         raise InputError(f"{folder}: not a network folder")
-    meta = _read_meta(folder)
+    meta = read_meta(folder)
+    if "junction_id" not in meta:
+        raise InputError(f"{folder / 'meta.json'}: missing 'junction_id'")
     return _build_roadmap(folder.resolve(), meta, world)
 
 

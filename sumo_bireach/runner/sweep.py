@@ -84,13 +84,9 @@ class SweepResult:
 
 
 def _network_name(folder: Path) -> str:
-    try:
-        meta = json.loads((folder / "meta.json").read_text())
-    except (OSError, ValueError) as exc:
-        raise InputError(f"{folder / 'meta.json'}: cannot be read ({exc})") from None
-    if not isinstance(meta, dict):
-        raise InputError(f"{folder / 'meta.json'}: not a JSON object")
-    return str(meta.get("name") or folder.name)
+    from ..network import read_meta
+
+    return str(read_meta(folder).get("name") or folder.name)
 
 
 def find_networks(paths: Sequence[str | Path]) -> list[NetworkRef]:
