@@ -190,19 +190,19 @@ def _dispatch(args) -> int:
         print(summary.format())
         return 0
     if cmd == "run":
-        from .runner.run_cmd import run_command
+        from .runner.episode.command import run_command
 
         return run_command(args, cfg)
     if cmd == "sweep":
-        from .runner.sweep import sweep_command
+        from .runner.sweep.sweep import sweep_command
 
         return sweep_command(args, cfg)
     if cmd == "report":
-        from .runner.report import report_command
+        from .runner.analysis.report import report_command
 
         return report_command(args, cfg)
     if cmd == "bench":
-        from .runner.bench import bench_command
+        from .runner.bench.calls import bench_command
 
         return bench_command(args, cfg)
     if cmd == "figures":

@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 
 from sumo_bireach.config import Config
-from sumo_bireach.runner import bench
-from sumo_bireach.runner.bench import bench_command
+from sumo_bireach.runner.bench import calls as bench
+from sumo_bireach.runner.bench.calls import bench_command
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -53,7 +53,7 @@ def test_bench_sweep_reports_medians_of_rounds_and_the_ratio_to_naive():
     from statistics import median
 
     from sumo_bireach.errors import InputError
-    from sumo_bireach.runner.bench_sweep import format_bench, run_bench
+    from sumo_bireach.runner.bench.sweep import format_bench, run_bench
 
     records, nets = run_bench(Config(), ["bireach-plus"], jobs_list=(1,), scenarios=2,
                               rounds=3, root=ROOT / "networks" / "synthetic")

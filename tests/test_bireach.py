@@ -18,7 +18,7 @@ from sumo_bireach.planners.bireach import BireachPlanner
 from sumo_bireach.planners.conflicts import zones_for_route
 from sumo_bireach.planners.desired import desired_accel, idm_accel
 from sumo_bireach.planners.lane_visibility import path_visibility
-from sumo_bireach.runner.episode import run_episode
+from sumo_bireach.runner.episode.loop import run_episode
 from sumo_bireach.scenario import EgoSpec, OtherSpec, Scenario, generate_scenario, timed_other
 
 SYNTHETIC = Path(__file__).resolve().parents[1] / "networks" / "synthetic"

@@ -18,7 +18,7 @@ from sumo_bireach.planners.base import EgoObs, Observation, VehicleObs
 from sumo_bireach.planners.bireach_plus import BireachPlusPlanner
 from sumo_bireach.planners.leading_edge import gates_for_route
 from sumo_bireach.planners.occluded_particles import overlap_tables
-from sumo_bireach.runner.episode import run_episode
+from sumo_bireach.runner.episode.loop import run_episode
 from sumo_bireach.scenario import EgoSpec, Scenario, timed_other
 
 SYNTHETIC = Path(__file__).resolve().parents[1] / "networks" / "synthetic"

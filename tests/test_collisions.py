@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from sumo_bireach.runner.collisions import (
+from sumo_bireach.runner.analysis.collisions import (
     CollisionFacts,
     collision_facts,
     collision_kind,

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from sumo_bireach.runner.episode import RESULT_COLUMNS, run_episode
-from sumo_bireach.runner.run_cmd import write_trace
+from sumo_bireach.runner.episode.command import write_trace
+from sumo_bireach.runner.episode.loop import RESULT_COLUMNS, run_episode
 from sumo_bireach.scenario import generate_scenario
 
 TIMING = {c for c in RESULT_COLUMNS if c.endswith("_ms") or c.startswith("wall_")}

@@ -19,7 +19,7 @@ from sumo_bireach.api import Command, Planner
 from sumo_bireach.config import Config
 from sumo_bireach.errors import InputError
 from sumo_bireach.planners.registry import planner_class
-from sumo_bireach.runner.sweep import find_networks, run_sweep
+from sumo_bireach.runner.sweep.sweep import find_networks, run_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 SYNTHETIC = ROOT / "networks" / "synthetic"

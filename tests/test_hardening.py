@@ -22,7 +22,7 @@ from sumo_bireach.cli import main as cli_main
 from sumo_bireach.config import Config
 from sumo_bireach.errors import InputError
 from sumo_bireach.network import load_roadmap
-from sumo_bireach.runner.episode import run_episode
+from sumo_bireach.runner.episode.loop import run_episode
 from sumo_bireach.scenario import EgoSpec, Scenario, read_scenario, timed_other
 from sumo_bireach.sumo_tools import tool_path
 

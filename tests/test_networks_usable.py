@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from sumo_bireach.network import load_roadmap
-from sumo_bireach.runner.episode import run_episode
+from sumo_bireach.runner.episode.loop import run_episode
 from sumo_bireach.scenario import generate_scenario
 
 NETWORKS = sorted(p for p in (Path(__file__).resolve().parents[1] / "networks").iterdir()

@@ -27,7 +27,7 @@ from sumo_bireach.planners.occluded_particles import (
     overlap_tables,
     sample_phantoms,
 )
-from sumo_bireach.runner.episode import run_episode
+from sumo_bireach.runner.episode.loop import run_episode
 from sumo_bireach.scenario import EgoSpec, OtherSpec, Scenario, timed_other
 
 SYNTHETIC = Path(__file__).resolve().parents[1] / "networks" / "synthetic"

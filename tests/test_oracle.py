@@ -18,8 +18,8 @@ from sumo_bireach.geometry.footprint import (
 from sumo_bireach.network import load_roadmap
 from sumo_bireach.planners.oracle import known_others, plan_from, search_settings
 from sumo_bireach.planners.st_search import obstacles, replay
-from sumo_bireach.runner.episode import run_episode, scenario_truth
-from sumo_bireach.runner.feasibility import compute_feasibility, scenario_plan
+from sumo_bireach.runner.episode.feasibility import compute_feasibility, scenario_plan
+from sumo_bireach.runner.episode.loop import run_episode, scenario_truth
 from sumo_bireach.scenario import EgoSpec, OtherSpec, Scenario, generate_scenario
 from sumo_bireach.sim.session import SumoSession
 
@@ -217,7 +217,7 @@ def test_invariants_over_every_committed_network(tmp_path, cfg):
     goal was in a feasible scenario; an infeasible scenario names its blockers."""
     import csv
 
-    from sumo_bireach.runner.sweep import find_networks, run_sweep
+    from sumo_bireach.runner.sweep.sweep import find_networks, run_sweep
 
     nets = find_networks([ROOT / "networks"])
     res = run_sweep(nets, ["naive", "oracle"], 3, 0, tmp_path, cfg, jobs=2, progress=False)

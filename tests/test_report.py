@@ -12,16 +12,16 @@ from pathlib import Path
 import pytest
 
 from sumo_bireach.errors import InputError
-from sumo_bireach.runner.episode import RESULT_COLUMNS
-from sumo_bireach.runner.progress import Progress, format_duration
-from sumo_bireach.runner.report import (
+from sumo_bireach.runner.analysis.report import (
     planner_order,
     report_command,
     summarize,
     table_markdown,
     write_reports,
 )
-from sumo_bireach.runner.results import (
+from sumo_bireach.runner.episode.loop import RESULT_COLUMNS
+from sumo_bireach.runner.sweep.progress import Progress, format_duration
+from sumo_bireach.runner.sweep.results import (
     HEADER,
     RunsJournal,
     finalize_runs,
@@ -249,7 +249,7 @@ def test_progress_lines_without_a_terminal():
 
 
 def test_a_results_folder_takes_one_sweep_at_a_time(tmp_path):
-    from sumo_bireach.runner.sweep import lock_results
+    from sumo_bireach.runner.sweep.sweep import lock_results
 
     lock = lock_results(tmp_path)
     with pytest.raises(InputError, match="another sweep"):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sumo_bireach.planners.base import Command, Planner
-from sumo_bireach.runner.episode import run_episode
+from sumo_bireach.runner.episode.loop import run_episode
 from sumo_bireach.scenario import EgoSpec, OtherSpec, Scenario
 from sumo_bireach.sim.session import SumoSession
 

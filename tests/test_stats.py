@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from sumo_bireach.runner.stats import bootstrap_rates, mcnemar_exact, wilson
+from sumo_bireach.runner.analysis.stats import bootstrap_rates, mcnemar_exact, wilson
 
 pytestmark = pytest.mark.unit
 

@@ -29,7 +29,7 @@ sys.path.insert(0, str(ROOT))
 from sumo_bireach.config import Config, TrafficModel  # noqa: E402
 from sumo_bireach.network import cached_roadmap  # noqa: E402
 from sumo_bireach.planners.registry import KNOWN  # noqa: E402
-from sumo_bireach.runner.episode import run_episode  # noqa: E402
+from sumo_bireach.runner.episode.loop import run_episode  # noqa: E402
 from sumo_bireach.scenario import generate_scenario  # noqa: E402
 
 

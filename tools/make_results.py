@@ -79,7 +79,7 @@ def _md_table(records: list[dict], keys: list[str]) -> str:
 
 
 def _rows(results: Path) -> list[dict[str, str]]:
-    from sumo_bireach.runner.results import read_rows
+    from sumo_bireach.runner.sweep.results import read_rows
 
     return read_rows(results / "runs.csv")
 
@@ -139,7 +139,7 @@ def _took(t_sweeps: float, elapsed: float) -> str:
 
 def _point(st: dict, label: str):
     """(label, collision, lo, hi, goal, lo, hi) of one planner's totals, for the curve."""
-    from sumo_bireach.runner.stats import wilson
+    from sumo_bireach.runner.analysis.stats import wilson
 
     g_lo, g_hi = wilson(st["goals"], st["finished"])
     return (label, st["collision_rate"], st["collision_rate_lo"], st["collision_rate_hi"],
@@ -149,7 +149,7 @@ def _point(st: dict, label: str):
 def _curve(results: Path, main: list[dict[str, str]], side: int) -> tuple[str, list]:
     """bireach-plus's collision and goal rates against the hidden-vehicle speed, on the first
     `side` scenarios of every intersection (the default from the headline sweep)."""
-    from sumo_bireach.runner.report import _pct, planner_totals
+    from sumo_bireach.runner.analysis.report import _pct, planner_totals
 
     points, lines = [], []
     for v in sorted((*CURVE_SPEEDS, DEFAULT_HIDDEN_SPEED)):
@@ -171,7 +171,7 @@ def _curve(results: Path, main: list[dict[str, str]], side: int) -> tuple[str, l
 
 
 def _compare(rows_a, rows_b, a: str, b: str) -> str:
-    from sumo_bireach.runner.report import compare, compare_markdown
+    from sumo_bireach.runner.analysis.report import compare, compare_markdown
 
     return compare_markdown([compare(list(rows_a) + list(rows_b), a, b)])
 

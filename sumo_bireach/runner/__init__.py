@@ -1,1 +1,1 @@
-"""Episode loop, metrics, sweeps and their reports."""
+"""Running planners on scenarios, a package per job: episode, sweep, analysis, bench."""

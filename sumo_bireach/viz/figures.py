@@ -28,8 +28,8 @@ import numpy as np
 from ..config import Config
 from ..errors import BireachError
 from ..netbuild.baseline1 import ARRIVALS_S, OTHER_MOVEMENT, with_arrival
-from ..runner.episode import run_episode
-from ..runner.run_cmd import resolve_target
+from ..runner.episode.command import resolve_target
+from ..runner.episode.loop import run_episode
 from .frames import plot_run
 
 PLANNERS = ("bireach", "leading-edge")

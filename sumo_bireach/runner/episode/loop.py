@@ -16,17 +16,17 @@ from typing import Any
 import numpy as np
 import shapely
 
-from .. import __version__
-from ..config import Config
-from ..errors import BireachError
-from ..geometry.footprint import overlap_matrix, rectangle_corners
-from ..geometry.visibility import Visibility, compute_visibility
-from ..network import RoadMap
-from ..planners.base import Command, EgoObs, Observation, TrueVehicle, VehicleObs
-from ..planners.registry import planner_class, planner_source
-from ..scenario import Scenario, validate_scenario
-from ..sim.session import SumoSession, VehicleState, WorldSnapshot
-from ..sumo_tools import sumo_version
+from ... import __version__
+from ...config import Config
+from ...errors import BireachError
+from ...geometry.footprint import overlap_matrix, rectangle_corners
+from ...geometry.visibility import Visibility, compute_visibility
+from ...network import RoadMap
+from ...planners.base import Command, EgoObs, Observation, TrueVehicle, VehicleObs
+from ...planners.registry import planner_class, planner_source
+from ...scenario import Scenario, validate_scenario
+from ...sim.session import SumoSession, VehicleState, WorldSnapshot
+from ...sumo_tools import sumo_version
 
 OUTCOMES = ("goal", "collision", "timeout", "error")
 ABRUPT_BRAKE_MPS2 = 3.0
@@ -178,7 +178,7 @@ def run_episode(rm: RoadMap, scenario: Scenario, planner_name: str, config: Conf
                 feasible: str = "", sumo_extra_args: tuple[str, ...] = ()) -> EpisodeResult:
     """Simulate one scenario with one planner. Never raises for a failing run: the row says
     ``error`` and keeps the message (the traceback's last line). ``feasible`` is the scenario's
-    verdict (see :mod:`~sumo_bireach.runner.feasibility`), copied into the row;
+    verdict (see :mod:`~sumo_bireach.runner.episode.feasibility`), copied into the row;
     ``sumo_extra_args`` go to SUMO's command line (e.g. an FCD output for an export)."""
     wall0 = time.perf_counter()
     try:

@@ -23,8 +23,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ..errors import InputError
-from .episode import RESULT_COLUMNS
+from ...errors import InputError
+from ..episode.loop import RESULT_COLUMNS
 
 if TYPE_CHECKING:
     from typing_extensions import Self

@@ -20,8 +20,8 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from ..config import Config
-from ..errors import InputError
+from ...config import Config
+from ...errors import InputError
 
 if TYPE_CHECKING:
     from typing_extensions import Self
@@ -77,16 +77,16 @@ def resolve_planner(spec: str):
     Raises:
         InputError: unknown name, or a spec that cannot be imported.
     """
-    from ..planners.registry import planner_class
+    from ...planners.registry import planner_class
 
     return planner_class(spec)
 
 
 def bare_error_row(task: Task, config: Config, message: str) -> dict[str, Any]:
     """An error row for a task whose scenario could not even be built."""
-    from .. import __version__
-    from ..sumo_tools import sumo_version
-    from .episode import RESULT_COLUMNS
+    from ... import __version__
+    from ...sumo_tools import sumo_version
+    from ..episode.loop import RESULT_COLUMNS
 
     row: dict[str, Any] = {c: "" for c in RESULT_COLUMNS}
     row.update(network=task.network, scenario_index=task.index, root_seed=task.root_seed,
@@ -101,13 +101,13 @@ def failure_row(task: Task, config: Config, message: str) -> dict[str, Any]:
     """An error row for a task that failed outside :func:`run_episode` (e.g. its worker died),
     with the scenario's own columns filled in where the scenario can be rebuilt."""
     if task.is_feasibility:
-        from .feasibility import feasibility_row
+        from ..episode.feasibility import feasibility_row
 
         return feasibility_row(task.network, task.index, task.root_seed, config, error=message)
     try:
-        from ..network import cached_roadmap
-        from ..scenario import generate_scenario
-        from .episode import error_row
+        from ...network import cached_roadmap
+        from ...scenario import generate_scenario
+        from ..episode.loop import error_row
 
         rm = cached_roadmap(task.network_path, config.world)
         sc = generate_scenario(rm, task.root_seed, task.index, config)
@@ -122,9 +122,9 @@ def execute(task: Task, config: Config) -> TaskResult:
     """Run one task in this process. Never raises: a failure is an ``error`` row."""
     cpu0 = time.process_time()
     try:
-        from ..network import cached_roadmap
-        from ..scenario import generate_scenario
-        from .episode import run_episode
+        from ...network import cached_roadmap
+        from ...scenario import generate_scenario
+        from ..episode.loop import run_episode
 
         factory = None if task.is_feasibility else resolve_planner(task.planner)
         rm = cached_roadmap(task.network_path, config.world)
@@ -133,7 +133,7 @@ def execute(task: Task, config: Config) -> TaskResult:
                              f"not {task.network!r}")
         sc = generate_scenario(rm, task.root_seed, task.index, config)
         if task.is_feasibility:
-            from .feasibility import compute_feasibility
+            from ..episode.feasibility import compute_feasibility
 
             row = compute_feasibility(rm, sc, config)
         else:
@@ -181,9 +181,9 @@ def _execute_or_warm(task, config: Config):
         # planner, each a one-off per process
         import libsumo  # noqa: F401
 
-        from ..network import cached_roadmap
-        from ..planners.registry import KNOWN, planner_class
-        from . import episode  # noqa: F401
+        from ...network import cached_roadmap
+        from ...planners.registry import KNOWN, planner_class
+        from ..episode import loop  # noqa: F401
 
         for name in KNOWN:
             planner_class(name)

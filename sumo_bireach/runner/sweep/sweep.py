@@ -25,10 +25,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from ..config import Config, config_from_dict, tomllib
-from ..errors import InputError
-from .executors import FEASIBILITY, Task, make_executor, resolve_planner, usable_cores
-from .feasibility import (
+from ...config import Config, config_from_dict, tomllib
+from ...errors import InputError
+from ..analysis.report import write_reports
+from ..episode.feasibility import (
     FEASIBILITY_CSV,
     FEASIBILITY_HEADER,
     applies,
@@ -37,8 +37,8 @@ from .feasibility import (
     format_feasibility,
     read_feasibility,
 )
+from .executors import FEASIBILITY, Task, make_executor, resolve_planner, usable_cores
 from .progress import Progress, format_duration
-from .report import write_reports
 from .results import (
     RUNS_CSV,
     RunsJournal,
@@ -127,7 +127,7 @@ def find_networks(paths: Sequence[str | Path]) -> list[NetworkRef]:
 
 def default_planners() -> list[str]:
     """Every implemented planner except the oracle reference."""
-    from ..planners.registry import available
+    from ...planners.registry import available
 
     return [p for p in available() if p != "oracle"]
 
@@ -219,8 +219,8 @@ def prepare_results(out: Path, config: Config, root_seed: int, force: bool) -> s
     Raises:
         InputError: ``out`` holds results of another config / seed / version (and not ``force``).
     """
-    from .. import __version__
-    from ..sumo_tools import sumo_version
+    from ... import __version__
+    from ...sumo_tools import sumo_version
 
     out.mkdir(parents=True, exist_ok=True)
     runs = out / RUNS_CSV
@@ -270,7 +270,7 @@ def run_sweep(networks: Sequence[NetworkRef], planners: Sequence[str], scenarios
     planners = check_planners(planners)
     check_oracle(planners, config)
     out = Path(out)
-    from ..outputs import check_output_dir
+    from ...outputs import check_output_dir
 
     check_output_dir(out, "--out")
     lock = lock_results(out)

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .episode import EpisodeResult
+from .loop import EpisodeResult
 
 EXPLAIN_COLUMNS = ("t_s", "kind", "x_m", "y_m", "s_m", "T_s", "w_s", "movement", "value")
 

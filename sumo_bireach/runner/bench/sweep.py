@@ -36,10 +36,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import Config
-from ..errors import InputError
-from .executors import LocalExecutor, usable_cores
-from .sweep import NetworkRef, check_planners, find_networks, run_sweep
+from ...config import Config
+from ...errors import InputError
+from ..sweep.executors import LocalExecutor, usable_cores
+from ..sweep.sweep import NetworkRef, check_planners, find_networks, run_sweep
 
 SCENARIOS = 10
 ROOT_SEED = 0
@@ -60,7 +60,7 @@ def bench_networks(tmp: Path, root: Path = Path("networks")) -> list[NetworkRef]
         others = [n for n in nets if n.name != "synthetic"][:2]
         if synth or others:
             return synth + others
-    from ..netbuild.synthetic import build_synthetic
+    from ...netbuild.synthetic import build_synthetic
 
     return find_networks([build_synthetic(tmp / "networks" / "synthetic")])
 

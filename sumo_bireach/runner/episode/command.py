@@ -9,15 +9,15 @@ import sys
 import tempfile
 from pathlib import Path
 
-from ..config import Config, load_config
-from ..errors import InputError
-from ..network import load_roadmap
-from ..outputs import check_output_dir, check_output_file
-from ..planners.registry import planner_class
-from ..scenario import Scenario, generate_scenario, read_scenario, validate_scenario
-from ..sim.export import FCD_FILE, export_sumo, fcd_args
-from .episode import TRACE_COLUMNS, EpisodeResult, run_episode
+from ...config import Config, load_config
+from ...errors import InputError
+from ...network import load_roadmap
+from ...outputs import check_output_dir, check_output_file
+from ...planners.registry import planner_class
+from ...scenario import Scenario, generate_scenario, read_scenario, validate_scenario
+from ...sim.export import FCD_FILE, export_sumo, fcd_args
 from .explain import write_explain
+from .loop import TRACE_COLUMNS, EpisodeResult, run_episode
 
 
 def resolve_target(target: str | Path, seed: int, index: int, config: Config,
@@ -112,11 +112,11 @@ def run_command(args, config: Config) -> int:
     if getattr(args, "explain", None):
         write_explain(result, args.explain)
     if args.plot:
-        from ..viz.frames import plot_run
+        from ...viz.frames import plot_run
 
         plot_run(result, rm, sc, config, args.plot, n_frames=args.frames, animate=args.animate)
         if plan is not None:
-            from ..viz.plan_plot import draw_plan
+            from ...viz.plan_plot import draw_plan
 
             driven = None
             if args.planner != "oracle" and result.steps:

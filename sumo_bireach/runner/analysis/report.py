@@ -31,9 +31,9 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from ..errors import InputError
-from ..planners.registry import KNOWN
-from .results import atomic_write_text, read_rows
+from ...errors import InputError
+from ...planners.registry import KNOWN
+from ..sweep.results import atomic_write_text, read_rows
 from .stats import bootstrap_rates, mcnemar_exact, wilson
 
 SUMMARY_CSV = "summary.csv"
@@ -401,7 +401,7 @@ def report_command(args, cfg) -> int:
     planners = {r["planner"] for r in rows}
     pairs = _pairs_arg(getattr(args, "compare", None) or [], planners)
     summary_path, table_path, table = write_reports(rows, out)
-    from ..viz.report_plots import draw_report_plots
+    from ...viz.report_plots import draw_report_plots
 
     pngs = draw_report_plots(rows, out)
     extra = [compare(rows, a, b) for a, b in pairs]

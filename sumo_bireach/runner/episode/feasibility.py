@@ -15,14 +15,14 @@ import time
 from pathlib import Path
 from typing import Any
 
-from .. import __version__
-from ..config import Config, TrafficModel
-from ..errors import InputError
-from ..network import RoadMap
-from ..planners.oracle import plan_from
-from ..planners.st_search import Plan
-from ..scenario import Scenario
-from .episode import scenario_truth
+from ... import __version__
+from ...config import Config, TrafficModel
+from ...errors import InputError
+from ...network import RoadMap
+from ...planners.oracle import plan_from
+from ...planners.st_search import Plan
+from ...scenario import Scenario
+from .loop import scenario_truth
 
 FEASIBILITY_CSV = "feasibility.csv"
 FEASIBILITY_COLUMNS = (

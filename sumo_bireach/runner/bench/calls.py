@@ -20,7 +20,7 @@ run in their steady state), the median CPU time per call (``median_cpu_ms``, the
 thread's, which a loaded machine inflates less) and the heavy/light ratio of the medians.
 Deterministic planners report particles = 0 once.
 ``bench feasibility`` times the exact oracle's search per scenario
-(:func:`run_bench_feasibility`); ``bench sweep`` lives in :mod:`.bench_sweep`.
+(:func:`run_bench_feasibility`); ``bench sweep`` lives in :mod:`.sweep`.
 """
 
 from __future__ import annotations
@@ -33,17 +33,17 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import Config, Occluders, WorldConfig
-from ..errors import BireachError
-from ..network import Movement, RoadMap, load_roadmap
-from ..planners.base import Observation
-from ..planners.conflicts import zones_for_route
-from ..planners.lane_visibility import path_visibility
-from ..planners.registry import available, planner_class
+from ...config import Config, Occluders, WorldConfig
+from ...errors import BireachError
+from ...network import Movement, RoadMap, load_roadmap
+from ...planners.base import Observation
+from ...planners.conflicts import zones_for_route
+from ...planners.lane_visibility import path_visibility
+from ...planners.registry import available, planner_class
 
 LIGHT_RANGE_M = 1000.0  # the light case sees the whole map: no lane is hidden or out of range
-from ..scenario import EgoSpec, Scenario
-from .episode import run_episode
+from ...scenario import EgoSpec, Scenario
+from ..episode.loop import run_episode
 
 NETWORKS_ROOT = Path("networks")
 WARMUP_CALLS = 10
@@ -119,7 +119,7 @@ def bench_cases(cfg: Config, root: Path | None = None) -> list[BenchCase]:
     root = NETWORKS_ROOT if root is None else Path(root)
     synthetic = root / "synthetic"
     if not (synthetic / "meta.json").is_file():
-        from ..netbuild.synthetic import build_synthetic
+        from ...netbuild.synthetic import build_synthetic
 
         tmp = tempfile.mkdtemp(prefix="sumo-bireach-bench-")
         synthetic = build_synthetic(Path(tmp) / "synthetic")  # no networks/ here: a fresh one
@@ -204,7 +204,7 @@ def format_bench(records: list[dict]) -> str:
 def bench_command(args, cfg: Config) -> int:
     """Entry point of ``sumo-bireach bench planners`` and ``bench sweep``."""
     if args.bench_command == "sweep":
-        from .bench_sweep import bench_sweep_command
+        from .sweep import bench_sweep_command
 
         return bench_sweep_command(args, cfg)
     if args.bench_command == "feasibility":
@@ -229,9 +229,9 @@ def run_bench_feasibility(cfg: Config, scenarios: int, root: Path | None = None)
     ``scenarios`` scenarios of root seed 0: per-scenario wall time (ms), and beside it, as the
     baseline measured in the same run, one SUMO simulation of the same scenario driven by
     ``naive`` (the cost of simulating it once)."""
-    from ..scenario import generate_scenario
-    from .feasibility import scenario_plan
-    from .sweep import find_networks
+    from ...scenario import generate_scenario
+    from ..episode.feasibility import scenario_plan
+    from ..sweep.sweep import find_networks
 
     if scenarios < 1:
         raise BireachError("bench feasibility: --scenarios must be at least 1")

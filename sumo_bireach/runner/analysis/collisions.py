@@ -14,10 +14,10 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..config import Config
-from ..network import cached_roadmap
-from ..scenario import generate_scenario
-from .episode import run_episode
+from ...config import Config
+from ...network import cached_roadmap
+from ...scenario import generate_scenario
+from ..episode.loop import run_episode
 
 #: Headings closer than this count as travelling the same way (a rear-end or a merge).
 SAME_WAY_RAD = math.radians(45.0)

@@ -1,0 +1,1 @@
+"""What the result rows say: summary.csv and table.md, their statistics, collision kinds."""

@@ -1,0 +1,1 @@
+"""``sumo-bireach bench``: timings that print their numbers (plan() calls, searches, sweeps)."""

@@ -1,0 +1,1 @@
+"""One scenario faced by one planner: the loop that gives its result row and steps; ``run``."""

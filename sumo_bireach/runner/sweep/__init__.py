@@ -1,0 +1,1 @@
+"""Many episodes, in parallel and resumable: the sweep, its executors, progress and runs.csv."""
