@@ -1,5 +1,5 @@
-"""Output paths checked before any work is done: a bad one is one line and exit 2, and nothing
-is left behind."""
+"""Output files: paths checked before any work is done (a bad one is one line and exit 2, and
+nothing is left behind), and files written whole or not at all."""
 
 from __future__ import annotations
 
@@ -44,3 +44,28 @@ def check_output_dir(path: str | Path | None, what: str) -> None:
             raise InputError(f"{what} {p}: cannot write in it")
         return
     _writable_ancestor(p, what)
+
+
+def _fsync_dir(folder: Path) -> None:
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:  # pragma: no cover - platforms without directory descriptors
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # pragma: no cover
+        pass
+    finally:
+        os.close(fd)
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write a file so that readers see either the old or the new content, never a part."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    with open(tmp, "w", encoding="utf-8", newline="") as fh:
+        fh.write(text)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+    _fsync_dir(path.parent)

@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from sumo_bireach.runner.episode.loop import RESULT_COLUMNS
+from sumo_bireach.records import RESULT_COLUMNS
 
 pytestmark = pytest.mark.sumo
 

@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 from oracle_invariants import check_oracle_invariants
 
+from sumo_bireach.records import read_rows
 from sumo_bireach.runner.analysis.report import table_markdown
-from sumo_bireach.runner.sweep.results import read_rows
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "docs" / "data"

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import pytest
 
+from sumo_bireach.records import RESULT_COLUMNS
 from sumo_bireach.runner.episode.command import write_trace
-from sumo_bireach.runner.episode.loop import RESULT_COLUMNS, run_episode
+from sumo_bireach.runner.episode.loop import run_episode
 from sumo_bireach.scenario import generate_scenario
 
 TIMING = {c for c in RESULT_COLUMNS if c.endswith("_ms") or c.startswith("wall_")}

@@ -12,6 +12,14 @@ from pathlib import Path
 import pytest
 
 from sumo_bireach.errors import InputError
+from sumo_bireach.records import (
+    HEADER,
+    RESULT_COLUMNS,
+    format_row,
+    is_timing_column,
+    read_rows,
+    read_runs,
+)
 from sumo_bireach.runner.analysis.report import (
     planner_order,
     report_command,
@@ -19,17 +27,8 @@ from sumo_bireach.runner.analysis.report import (
     table_markdown,
     write_reports,
 )
-from sumo_bireach.runner.episode.loop import RESULT_COLUMNS
+from sumo_bireach.runner.sweep.journal import RunsJournal, finalize_runs
 from sumo_bireach.runner.sweep.progress import Progress, format_duration
-from sumo_bireach.runner.sweep.results import (
-    HEADER,
-    RunsJournal,
-    finalize_runs,
-    format_row,
-    is_timing_column,
-    read_rows,
-    read_runs,
-)
 
 pytestmark = pytest.mark.unit
 
@@ -62,7 +61,7 @@ def _write_runs(path: Path, rows: list[dict]) -> None:
     path.write_text(HEADER + "".join(format_row(r) for r in rows))
 
 
-# --- results.py ---------------------------------------------------------------------------------
+# --- records.py, journal.py ---------------------------------------------------------------------
 
 
 def test_format_row_keeps_one_row_per_line_and_round_trips():

@@ -20,8 +20,7 @@ from sumo_bireach.config import Config
 from sumo_bireach.errors import InputError
 from sumo_bireach.netbuild.synthetic import build_synthetic
 from sumo_bireach.planners.naive import NaivePlanner
-from sumo_bireach.runner.episode.loop import RESULT_COLUMNS
-from sumo_bireach.runner.sweep.results import HEADER, is_timing_column, read_runs, strip_timing
+from sumo_bireach.records import HEADER, RESULT_COLUMNS, is_timing_column, read_runs, strip_timing
 from sumo_bireach.runner.sweep.sweep import find_networks, run_sweep
 from sumo_bireach.scenario import generate_scenario
 

@@ -13,7 +13,7 @@ import pytest
 from sumo_bireach.cli import main as cli_main
 from sumo_bireach.config import Config
 from sumo_bireach.network import load_roadmap
-from sumo_bireach.runner.sweep.results import read_rows
+from sumo_bireach.records import read_rows
 from sumo_bireach.scenario import generate_scenario
 
 ROOT = Path(__file__).resolve().parents[1]

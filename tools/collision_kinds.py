@@ -20,9 +20,10 @@ from functools import partial
 from pathlib import Path
 
 from sumo_bireach.config import Config, load_config
+from sumo_bireach.outputs import atomic_write_text
+from sumo_bireach.records import read_rows
 from sumo_bireach.runner.analysis.collisions import CollisionFacts, collision_facts, facts_markdown
 from sumo_bireach.runner.analysis.report import planner_order
-from sumo_bireach.runner.sweep.results import atomic_write_text, read_rows
 
 
 def _one(row: dict[str, str], networks: Path, config: Config) -> CollisionFacts:

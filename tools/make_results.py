@@ -79,7 +79,7 @@ def _md_table(records: list[dict], keys: list[str]) -> str:
 
 
 def _rows(results: Path) -> list[dict[str, str]]:
-    from sumo_bireach.runner.sweep.results import read_rows
+    from sumo_bireach.records import read_rows
 
     return read_rows(results / "runs.csv")
 

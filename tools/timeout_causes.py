@@ -29,8 +29,8 @@ import sumo_bireach.planners.bireach_plus as bp  # noqa: E402
 from sumo_bireach.config import load_config  # noqa: E402
 from sumo_bireach.network import load_roadmap  # noqa: E402
 from sumo_bireach.planners.leading_edge import Agents, plans_clear  # noqa: E402
+from sumo_bireach.records import read_rows  # noqa: E402
 from sumo_bireach.runner.episode.loop import run_episode  # noqa: E402
-from sumo_bireach.runner.sweep.results import read_rows  # noqa: E402
 from sumo_bireach.scenario import generate_scenario  # noqa: E402
 
 

@@ -14,7 +14,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
-from ..runner.analysis.report import BASELINES, OUTCOMES, planner_order, planner_totals
+from ..records import BASELINES, OUTCOMES
+from ..runner.analysis.report import planner_order, planner_totals
 from ..runner.analysis.stats import wilson
 
 OUTCOME_COLOURS = {"goal": "#4c9a2a", "collision": "#c0392b", "timeout": "#e0a000",

@@ -32,8 +32,9 @@ from pathlib import Path
 from typing import Any
 
 from ...errors import InputError
+from ...outputs import atomic_write_text
 from ...planners.registry import KNOWN
-from ..sweep.results import atomic_write_text, read_rows
+from ...records import BASELINES, OUTCOMES, read_rows
 from .stats import bootstrap_rates, mcnemar_exact, wilson
 
 SUMMARY_CSV = "summary.csv"
@@ -47,9 +48,6 @@ SUMMARY_COLUMNS = (
     "zero_collision_networks_lo", "zero_collision_networks_hi", "mean_terminal_speed_mps",
     "mean_time_to_goal_s", "mean_max_decel_mps2", "mean_abrupt_brakes", "mean_planner_ms",
 )
-OUTCOMES = ("goal", "collision", "timeout", "error")
-BASELINES = {"leading-edge": "Orzechowski et al. 2018",
-             "occluded-particles": "Yu et al. 2019"}
 # The comparisons table.md shows when both planners are in the runs: each against naive, and
 # the ones the discussion needs.
 DEFAULT_PAIRS = (("bireach", "naive"), ("bireach-plus", "naive"),

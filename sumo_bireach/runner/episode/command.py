@@ -14,10 +14,11 @@ from ...errors import InputError
 from ...network import load_roadmap
 from ...outputs import check_output_dir, check_output_file
 from ...planners.registry import planner_class
+from ...records import TRACE_COLUMNS
 from ...scenario import Scenario, generate_scenario, read_scenario, validate_scenario
 from ...sim.export import FCD_FILE, export_sumo, fcd_args
 from .explain import write_explain
-from .loop import TRACE_COLUMNS, EpisodeResult, run_episode
+from .loop import EpisodeResult, run_episode
 
 
 def resolve_target(target: str | Path, seed: int, index: int, config: Config,

@@ -24,26 +24,12 @@ from ...geometry.visibility import Visibility, compute_visibility
 from ...network import RoadMap
 from ...planners.base import Command, EgoObs, Observation, TrueVehicle, VehicleObs
 from ...planners.registry import planner_class, planner_source
+from ...records import RESULT_COLUMNS
 from ...scenario import Scenario, validate_scenario
 from ...sim.session import SumoSession, VehicleState, WorldSnapshot
 from ...sumo_tools import sumo_version
 
-OUTCOMES = ("goal", "collision", "timeout", "error")
 ABRUPT_BRAKE_MPS2 = 3.0
-
-# The columns of runs.csv (SPEC §8), in order. Timing columns end in _ms or start with wall_.
-RESULT_COLUMNS = (
-    "network", "scenario_index", "root_seed", "planner", "ego_movement", "ego_direction",
-    "n_others", "traffic_model", "feasible", "outcome", "time_to_goal_s", "sim_time_s",
-    "terminal_speed_mps", "max_decel_mps2", "abrupt_brakes", "max_jerk_mps3", "min_distance_m",
-    "collision_other", "collision_other_observed", "collision_time_s", "error", "steps",
-    "planner_mean_ms", "planner_p95_ms", "wall_time_s", "sumo_version", "package_version",
-    "planner_source", "config_hash",
-)
-
-TRACE_COLUMNS = ("t_s", "ego_s_m", "ego_x_m", "ego_y_m", "speed_mps", "accel_mps2",
-                 "command_accel_mps2", "command_speed_mps", "risk", "observed", "hidden",
-                 "planner_ms")
 
 
 @dataclass

@@ -85,8 +85,8 @@ def resolve_planner(spec: str):
 def bare_error_row(task: Task, config: Config, message: str) -> dict[str, Any]:
     """An error row for a task whose scenario could not even be built."""
     from ... import __version__
+    from ...records import RESULT_COLUMNS
     from ...sumo_tools import sumo_version
-    from ..episode.loop import RESULT_COLUMNS
 
     row: dict[str, Any] = {c: "" for c in RESULT_COLUMNS}
     row.update(network=task.network, scenario_index=task.index, root_seed=task.root_seed,

@@ -2,8 +2,9 @@
 
 The work is every (network, scenario index, planner) of the request; every planner faces the same
 scenarios because a scenario is a function of (network name, root seed, index) only. Results go
-to ``DIR/runs.csv`` (a crash-safe journal while running, sorted when done: see ``results.py``),
-``summary.csv`` and ``table.md`` (``report.py``) and the resolved ``config.toml``.
+to ``DIR/runs.csv`` (a crash-safe journal while running, sorted when done: see ``journal.py``),
+``summary.csv`` and ``table.md`` (:mod:`~sumo_bireach.runner.analysis.report`) and the
+resolved ``config.toml``.
 
 Resuming: rerunning a command skips every run already in runs.csv, except ``error`` rows, which
 run again (the new row replaces the old one). A results folder belongs to
@@ -27,6 +28,8 @@ from pathlib import Path
 
 from ...config import Config, config_from_dict, tomllib
 from ...errors import InputError
+from ...outputs import atomic_write_text
+from ...records import RUNS_CSV, format_row, read_runs, row_key
 from ..analysis.report import write_reports
 from ..episode.feasibility import (
     FEASIBILITY_CSV,
@@ -38,16 +41,8 @@ from ..episode.feasibility import (
     read_feasibility,
 )
 from .executors import FEASIBILITY, Task, make_executor, resolve_planner, usable_cores
+from .journal import RunsJournal, finalize_runs
 from .progress import Progress, format_duration
-from .results import (
-    RUNS_CSV,
-    RunsJournal,
-    atomic_write_text,
-    finalize_runs,
-    format_row,
-    read_runs,
-    row_key,
-)
 
 CONFIG_TOML = "config.toml"
 PREVIOUS = "previous"

@@ -1,14 +1,10 @@
-"""runs.csv: the crash-safe journal of a sweep, its sorted final form, and reading it back.
-
-While a sweep runs, every finished run is appended as ONE complete line by a single ``write()``
-on an ``O_APPEND`` descriptor and then ``fsync``'d. A process killed with SIGKILL cannot stop a
-write to a regular file half-way, so the file only ever holds whole rows; a torn last line (power
-loss) is dropped on the next read. When the sweep ends the file is rewritten sorted by
-(network, scenario_index, planner) through a temporary file and ``os.replace``, so its bytes do not
-depend on the order in which runs finished (nor on ``--jobs``).
+"""The result rows, the lowest layer that the runner packages and viz share: the columns of
+runs.csv and of a trace, the outcomes, the baselines' citations, and a row's text form in
+runs.csv (one row, one physical line) with its reading back.
 
 Every value is written on one physical line (line breaks in messages become spaces), which is
-what lets a line be a row.
+what lets a line be a row: the sweep's journal (:mod:`~sumo_bireach.runner.sweep.journal`)
+appends whole lines, and a torn last line (power loss) is dropped on reading.
 """
 
 from __future__ import annotations
@@ -21,13 +17,30 @@ import os
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-from ...errors import InputError
-from ..episode.loop import RESULT_COLUMNS
+from .errors import InputError
 
-if TYPE_CHECKING:
-    from typing_extensions import Self
+# How an episode ends (SPEC §3); ``error``: the run failed (its message is kept).
+OUTCOMES = ("goal", "collision", "timeout", "error")
+
+# The columns of runs.csv (SPEC §8), in order. Timing columns end in _ms or start with wall_.
+RESULT_COLUMNS = (
+    "network", "scenario_index", "root_seed", "planner", "ego_movement", "ego_direction",
+    "n_others", "traffic_model", "feasible", "outcome", "time_to_goal_s", "sim_time_s",
+    "terminal_speed_mps", "max_decel_mps2", "abrupt_brakes", "max_jerk_mps3", "min_distance_m",
+    "collision_other", "collision_other_observed", "collision_time_s", "error", "steps",
+    "planner_mean_ms", "planner_p95_ms", "wall_time_s", "sumo_version", "package_version",
+    "planner_source", "config_hash",
+)
+
+TRACE_COLUMNS = ("t_s", "ego_s_m", "ego_x_m", "ego_y_m", "speed_mps", "accel_mps2",
+                 "command_accel_mps2", "command_speed_mps", "risk", "observed", "hidden",
+                 "planner_ms")
+
+# The reimplemented baselines and the papers they come from (reports and figures say so).
+BASELINES = {"leading-edge": "Orzechowski et al. 2018",
+             "occluded-particles": "Yu et al. 2019"}
 
 RUNS_CSV = "runs.csv"
 KEY_COLUMNS = ("network", "scenario_index", "planner")
@@ -138,73 +151,6 @@ def read_rows(path: Path) -> list[dict[str, str]]:
     if not path.is_file():
         raise InputError(f"no runs.csv found: {path}")
     return read_runs(path).rows()
-
-
-def _fsync_dir(folder: Path) -> None:
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:  # pragma: no cover - platforms without directory descriptors
-        return
-    try:
-        os.fsync(fd)
-    except OSError:  # pragma: no cover
-        pass
-    finally:
-        os.close(fd)
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write a file so that readers see either the old or the new content, never a part."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    with open(tmp, "w", encoding="utf-8", newline="") as fh:
-        fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-    _fsync_dir(path.parent)
-
-
-class RunsJournal:
-    """Append-only writer of runs.csv (or another CSV with ``header``): one ``write()`` +
-    ``fsync`` per finished run."""
-
-    def __init__(self, path: Path, header: str = HEADER) -> None:
-        self.path = Path(path)
-        if not self.path.exists() or self.path.stat().st_size == 0:
-            atomic_write_text(self.path, header)
-        self._fd: int | None = os.open(self.path, os.O_WRONLY | os.O_APPEND)
-
-    def append(self, line: str) -> None:
-        """Append one complete row line (from :func:`format_row`) durably."""
-        if self._fd is None:
-            raise ValueError("journal is closed")
-        data = line.encode("utf-8")
-        view = memoryview(data)
-        while view:  # regular files never write short, but do not assume it
-            n = os.write(self._fd, view)
-            view = view[n:]
-        os.fsync(self._fd)
-
-    def close(self) -> None:
-        if self._fd is not None:
-            os.close(self._fd)
-            self._fd = None
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
-
-def finalize_runs(path: Path) -> RunsTable:
-    """Rewrite runs.csv sorted by key (atomically); returns the table."""
-    table = read_runs(path, repair=True)
-    text = table.sorted_text()
-    if Path(path).read_text(encoding="utf-8") != text:
-        atomic_write_text(path, text)
-    return table
 
 
 def strip_timing(rows: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
