@@ -198,7 +198,7 @@ def _dispatch(args) -> int:
 
         return sweep_command(args, cfg)
     if cmd == "report":
-        from .runner.analysis.report import report_command
+        from .runner.analysis.command import report_command
 
         return report_command(args, cfg)
     if cmd == "bench":

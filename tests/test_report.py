@@ -20,9 +20,9 @@ from sumo_bireach.records import (
     read_rows,
     read_runs,
 )
+from sumo_bireach.runner.analysis.command import report_command
 from sumo_bireach.runner.analysis.report import (
     planner_order,
-    report_command,
     summarize,
     table_markdown,
     write_reports,

@@ -137,18 +137,10 @@ def _took(t_sweeps: float, elapsed: float) -> str:
     return f"This regeneration's sweep steps took {t_sweeps / 60:.0f} minutes, {rest} minutes."
 
 
-def _point(st: dict, label: str):
-    """(label, collision, lo, hi, goal, lo, hi) of one planner's totals, for the curve."""
-    from sumo_bireach.runner.analysis.stats import wilson
-
-    g_lo, g_hi = wilson(st["goals"], st["finished"])
-    return (label, st["collision_rate"], st["collision_rate_lo"], st["collision_rate_hi"],
-            st["goal_rate"], g_lo, g_hi)
-
-
 def _curve(results: Path, main: list[dict[str, str]], side: int) -> tuple[str, list]:
     """bireach-plus's collision and goal rates against the hidden-vehicle speed, on the first
     `side` scenarios of every intersection (the default from the headline sweep)."""
+    from sumo_bireach.runner.analysis.figures import rate_point
     from sumo_bireach.runner.analysis.report import _pct, planner_totals
 
     points, lines = [], []
@@ -159,7 +151,7 @@ def _curve(results: Path, main: list[dict[str, str]], side: int) -> tuple[str, l
         else:
             rows = _rows(results / f"curve-vh{v}")
         st = planner_totals(rows)
-        p = _point(st, f"{v} m/s")
+        p = rate_point(st, f"{v} m/s")
         points.append(p)
         timeouts = sum(r["outcome"] == "timeout" for r in rows) / max(1, len(rows))
         lines.append(f"| {v} | {len(rows)} | {_pct(p[1])} [{_pct(p[2])}, {_pct(p[3])}] "
@@ -195,6 +187,7 @@ def main(argv: list[str] | None = None) -> int:
     took = _sweeps(args, results)
     t_sweeps = time.monotonic() - t0
 
+    from sumo_bireach.runner.analysis.figures import tradeoff_points
     from sumo_bireach.viz.report_plots import tradeoff_plot
 
     shutil.rmtree(FIGS, ignore_errors=True)
@@ -209,7 +202,7 @@ def main(argv: list[str] | None = None) -> int:
 
     main_rows = _rows(results / "paper")
     curve_md, points = _curve(results, main_rows, args.curve_scenarios)
-    tradeoff_plot(main_rows, FIGS / "sweep" / "tradeoff.png", extra=points,
+    tradeoff_plot(*tradeoff_points(main_rows), FIGS / "sweep" / "tradeoff.png", extra=points,
                   curve_label=f"bireach-plus by hidden-vehicle speed ({args.curve_scenarios} "
                               "scenarios per intersection)")
     side_faithful = [r for r in main_rows if r["planner"] == "bireach"

@@ -1,11 +1,11 @@
-"""The report's figures from runs.csv rows: collision rate per intersection and planner (one row
-per intersection, so it reads at 74 networks and at 300), collision rate against goal rate per
-planner with 95% intervals, terminal-speed distributions and outcome shares. Only the planners
-present in the rows appear. Matplotlib with the Agg backend (no display)."""
+"""The report's figures, drawn from the numbers they are handed: collision rate per intersection
+and planner (one row per intersection, so it reads at 74 networks and at 300), collision rate
+against goal rate per planner with 95% intervals, terminal-speed distributions and outcome
+shares. Each figure shows the planners it is given, in that order. Matplotlib with the Agg
+backend (no display)."""
 
 from __future__ import annotations
 
-from collections import defaultdict
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -15,12 +15,14 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 from ..records import BASELINES, OUTCOMES
-from ..runner.analysis.report import planner_order, planner_totals
-from ..runner.analysis.stats import wilson
 
 OUTCOME_COLOURS = {"goal": "#4c9a2a", "collision": "#c0392b", "timeout": "#e0a000",
                    "error": "#7f7f7f"}
 MARKERS = "osD^vP*X<>"
+
+# One point of the collision-against-goal figure: (label, collision rate, its 95% interval's low
+# and high end, goal rate, low, high), every rate in [0, 1].
+RatePoint = tuple[str, float, float, float, float, float, float]
 
 
 def _note(planners: Sequence[str]) -> str:
@@ -45,22 +47,20 @@ def _style(planners: Sequence[str]) -> dict[str, tuple[str, str]]:
     return {p: (cmap(i % 10), MARKERS[i % len(MARKERS)]) for i, p in enumerate(planners)}
 
 
-def collision_rate_plot(rows: Sequence[Mapping[str, str]], path: Path) -> Path:
-    """Collision rate (%, finished runs) per intersection, one row each, sorted by the mean over
-    planners (highest at the top), one marker per planner."""
-    counts: dict[tuple[str, str], list[int]] = defaultdict(lambda: [0, 0])
-    for r in rows:
-        if r["outcome"] == "error":
-            continue
-        c = counts[(r["network"], r["planner"])]
-        c[0] += r["outcome"] == "collision"
-        c[1] += 1
-    planners = planner_order(p for _, p in counts)
-    rate = {k: 100.0 * c / n for k, (c, n) in counts.items()}
-    nets = sorted({n for n, _ in counts})
+def collision_rate_plot(rate_pct: Mapping[tuple[str, str], float], planners: Sequence[str],
+                        path: Path) -> Path:
+    """Collision rate per intersection, one row each, sorted by the mean over planners (highest
+    at the top), one marker per planner.
+
+    Args:
+        rate_pct: collision rate (%, of the finished runs) by (network, planner).
+        planners: the planners to show, in the legend's order.
+        path: the PNG to write.
+    """
+    nets = sorted({n for n, _ in rate_pct})
 
     def mean_rate(net: str) -> float:
-        vals = [rate[(net, p)] for p in planners if (net, p) in rate]
+        vals = [rate_pct[(net, p)] for p in planners if (net, p) in rate_pct]
         return sum(vals) / len(vals)
 
     nets.sort(key=lambda n: (mean_rate(n), n))
@@ -68,8 +68,8 @@ def collision_rate_plot(rows: Sequence[Mapping[str, str]], path: Path) -> Path:
     height = max(3.0, 0.16 * len(nets) + 1.6)
     fig, ax = plt.subplots(figsize=(7.5, height))
     for p in planners:
-        ys = [i for i, n in enumerate(nets) if (n, p) in rate]
-        xs = [rate[(n, p)] for n in nets if (n, p) in rate]
+        ys = [i for i, n in enumerate(nets) if (n, p) in rate_pct]
+        xs = [rate_pct[(n, p)] for n in nets if (n, p) in rate_pct]
         colour, marker = style[p]
         ax.scatter(xs, ys, s=18, marker=marker, color=colour, label=p, alpha=0.85, zorder=3)
     ax.set_yticks(range(len(nets)))
@@ -84,28 +84,25 @@ def collision_rate_plot(rows: Sequence[Mapping[str, str]], path: Path) -> Path:
     return _save(fig, path, planners)
 
 
-def tradeoff_plot(rows: Sequence[Mapping[str, str]], path: Path,
-                  extra: Sequence[tuple[str, float, float, float, float, float, float]] = (),
-                  curve_label: str = "") -> Path:
-    """Pooled collision rate against goal rate per planner, with 95% intervals (bootstrap over
-    intersections and runs for the collision rate, Wilson for the goal rate). ``extra`` adds
-    points (label, collision, lo, hi, goal, lo, hi; rates in [0, 1]) drawn joined as a curve,
-    e.g. one planner's parameter sweep."""
-    by_planner: dict[str, list[Mapping[str, str]]] = defaultdict(list)
-    for r in rows:
-        by_planner[r["planner"]].append(r)
-    planners = planner_order(by_planner)
+def tradeoff_plot(points: Sequence[RatePoint], planners: Sequence[str], path: Path,
+                  extra: Sequence[RatePoint] = (), curve_label: str = "") -> Path:
+    """Pooled collision rate against goal rate per planner, with 95% intervals.
+
+    Args:
+        points: one per planner that has finished runs, labelled with its name.
+        planners: every planner of the figure, in the legend's order (their colours and markers
+            follow it).
+        path: the PNG to write.
+        extra: points drawn joined as a curve, e.g. one planner's parameter sweep.
+        curve_label: the curve's legend entry.
+    """
     style = _style(planners)
     fig, ax = plt.subplots(figsize=(7.0, 5.0))
-    for p in planners:
-        st = planner_totals(by_planner[p])
-        if not st["finished"]:
-            continue
-        g_lo, g_hi = wilson(st["goals"], st["finished"])
-        c, g = 100 * st["collision_rate"], 100 * st["goal_rate"]
+    for p, coll, coll_lo, coll_hi, goal, goal_lo, goal_hi in points:
+        c, g = 100 * coll, 100 * goal
         colour, marker = style[p]
-        ax.errorbar(g, c, xerr=_bars(g, 100 * g_lo, 100 * g_hi),
-                    yerr=_bars(c, 100 * st["collision_rate_lo"], 100 * st["collision_rate_hi"]),
+        ax.errorbar(g, c, xerr=_bars(g, 100 * goal_lo, 100 * goal_hi),
+                    yerr=_bars(c, 100 * coll_lo, 100 * coll_hi),
                     fmt=marker, color=colour, ms=7, capsize=3, label=p, zorder=3)
     if extra:
         xs = [100 * e[4] for e in extra]
@@ -132,16 +129,13 @@ def _bars(x: float, lo: float, hi: float) -> list[list[float]]:
     return [[max(x - lo, 0.0)], [max(hi - x, 0.0)]]
 
 
-def terminal_speed_plot(rows: Sequence[Mapping[str, str]], path: Path) -> Path:
-    """Distribution of the ego's terminal speed per planner (runs that did not fail)."""
-    speeds: dict[str, list[float]] = defaultdict(list)
-    for r in rows:
-        if r["outcome"] != "error" and r.get("terminal_speed_mps", "") != "":
-            speeds[r["planner"]].append(float(r["terminal_speed_mps"]))
-    planners = planner_order(speeds)
+def terminal_speed_plot(speeds_mps: Mapping[str, Sequence[float]], planners: Sequence[str],
+                        path: Path) -> Path:
+    """Distribution of the ego's terminal speed (m/s, ``speeds_mps`` by planner), one box per
+    planner in the order of ``planners``."""
     fig, ax = plt.subplots(figsize=(max(6.5, 1.1 * len(planners) + 2), 4.2))
     if planners:
-        ax.boxplot([speeds[p] for p in planners], showmeans=True)
+        ax.boxplot([speeds_mps[p] for p in planners], showmeans=True)
         ax.set_xticks(range(1, len(planners) + 1))
         ax.set_xticklabels(planners, fontsize=8)
     ax.set_ylabel("terminal speed (m/s)")
@@ -151,12 +145,10 @@ def terminal_speed_plot(rows: Sequence[Mapping[str, str]], path: Path) -> Path:
     return _save(fig, path, planners)
 
 
-def outcome_plot(rows: Sequence[Mapping[str, str]], path: Path) -> Path:
-    """Share of goal / collision / timeout / error outcomes per planner (stacked bars)."""
-    counts: dict[str, dict[str, int]] = defaultdict(lambda: dict.fromkeys(OUTCOMES, 0))
-    for r in rows:
-        counts[r["planner"]][r["outcome"]] += 1
-    planners = planner_order(counts)
+def outcome_plot(counts: Mapping[str, Mapping[str, int]], planners: Sequence[str],
+                 path: Path) -> Path:
+    """Share of goal / collision / timeout / error outcomes per planner (stacked bars), from the
+    number of runs of each outcome (``counts`` by planner, then outcome)."""
     fig, ax = plt.subplots(figsize=(7.5, 0.6 * max(1, len(planners)) + 1.8))
     left = [0.0] * len(planners)
     for o in OUTCOMES:
@@ -170,15 +162,3 @@ def outcome_plot(rows: Sequence[Mapping[str, str]], path: Path) -> Path:
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout(rect=(0, 0.03, 1, 1))
     return _save(fig, path, planners)
-
-
-def draw_report_plots(rows: Sequence[Mapping[str, str]], out_dir: Path) -> list[Path]:
-    """Write the report PNGs into out_dir; returns their paths."""
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    return [
-        collision_rate_plot(rows, out_dir / "collision_rate_by_intersection.png"),
-        tradeoff_plot(rows, out_dir / "collision_vs_goal.png"),
-        terminal_speed_plot(rows, out_dir / "terminal_speed.png"),
-        outcome_plot(rows, out_dir / "outcomes.png"),
-    ]

@@ -1,4 +1,4 @@
-"""summary.csv and table.md from the rows of a runs.csv; ``sumo-bireach report``.
+"""summary.csv and table.md from the rows of a runs.csv.
 
 Both files are pure functions of runs.csv (the sweep writes them with these same functions when
 it ends; the bootstrap's generator has a fixed seed), so ``report`` rebuilds them byte for byte.
@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import math
 import statistics
 from collections import defaultdict
@@ -31,10 +30,9 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from ...errors import InputError
 from ...outputs import atomic_write_text
 from ...planners.registry import KNOWN
-from ...records import BASELINES, OUTCOMES, read_rows
+from ...records import BASELINES, OUTCOMES
 from .stats import bootstrap_rates, mcnemar_exact, wilson
 
 SUMMARY_CSV = "summary.csv"
@@ -359,67 +357,3 @@ def write_reports(rows: Sequence[Mapping[str, str]], out_dir: Path) -> tuple[Pat
     atomic_write_text(summary_path, summary_csv_text(rows))
     atomic_write_text(table_path, table)
     return summary_path, table_path, table
-
-
-def find_runs(results: Path) -> Path:
-    """The runs file of a results folder: runs.csv, or its compressed form runs.csv.gz."""
-    results = Path(results)
-    for name in ("runs.csv", "runs.csv.gz"):
-        if (results / name).is_file():
-            return results / name
-    if results.is_file():
-        return results
-    raise InputError(f"no runs.csv (or runs.csv.gz) found in {results}")
-
-
-def _pairs_arg(specs: Sequence[str], planners: set[str]) -> list[tuple[str, str]]:
-    pairs = []
-    for spec in specs:
-        names = [s.strip() for s in spec.split(",")]
-        if len(names) != 2 or not all(names):
-            raise InputError(f"--compare {spec!r}: expected two planners, A,B")
-        for n in names:
-            if n not in planners:
-                raise InputError(f"--compare: planner {n!r} is not in the runs "
-                                 f"({', '.join(planner_order(planners))})")
-        pairs.append((names[0], names[1]))
-    return pairs
-
-
-def report_command(args, cfg) -> int:
-    """``sumo-bireach report DIR [--out DIR] [--compare A,B] [--json]``: summary.csv, table.md
-    and PNGs from runs.csv (or runs.csv.gz)."""
-    results = Path(args.results)
-    runs_path = find_runs(results)
-    out = Path(args.out) if getattr(args, "out", None) is not None else \
-        (results if results.is_dir() else results.parent)
-    rows = read_rows(runs_path)
-    if not rows:
-        raise InputError(f"{runs_path}: no runs")
-    planners = {r["planner"] for r in rows}
-    pairs = _pairs_arg(getattr(args, "compare", None) or [], planners)
-    summary_path, table_path, table = write_reports(rows, out)
-    from ...viz.report_plots import draw_report_plots
-
-    pngs = draw_report_plots(rows, out)
-    extra = [compare(rows, a, b) for a, b in pairs]
-    if getattr(args, "json", False):
-        data = table_data(rows)
-        data["compare"] = extra
-        print(json.dumps(data, sort_keys=True, default=_json_default))
-        return 0
-    print(table, end="")
-    if extra:
-        print()
-        print(compare_markdown(extra), end="")
-    print()
-    print(f"{len(rows)} runs from {runs_path}")
-    for p in (summary_path, table_path, *pngs):
-        print(f"wrote {p}")
-    return 0
-
-
-def _json_default(x):
-    if isinstance(x, float) and math.isnan(x):
-        return None
-    return str(x)

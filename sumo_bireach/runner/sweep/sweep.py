@@ -30,7 +30,8 @@ from ...config import Config, config_from_dict, tomllib
 from ...errors import InputError
 from ...outputs import atomic_write_text
 from ...records import RUNS_CSV, format_row, read_runs, row_key
-from ..analysis.report import write_reports
+from ..analysis.figures import REPORT_FIGURES
+from ..analysis.report import SUMMARY_CSV, TABLE_MD, write_reports
 from ..episode.feasibility import (
     FEASIBILITY_CSV,
     FEASIBILITY_HEADER,
@@ -47,9 +48,7 @@ from .progress import Progress, format_duration
 CONFIG_TOML = "config.toml"
 PREVIOUS = "previous"
 LOCK_FILE = ".sweep.lock"
-_OWN_FILES = (RUNS_CSV, FEASIBILITY_CSV, "summary.csv", "table.md", CONFIG_TOML,
-              "collision_rate_by_intersection.png", "collision_vs_goal.png", "terminal_speed.png",
-              "outcomes.png")
+_OWN_FILES = (RUNS_CSV, FEASIBILITY_CSV, SUMMARY_CSV, TABLE_MD, CONFIG_TOML, *REPORT_FIGURES)
 
 
 @dataclass(frozen=True)
