@@ -206,7 +206,7 @@ def _dispatch(args) -> int:
 
         return bench_command(args, cfg)
     if cmd == "figures":
-        from .viz.figures import figures_command
+        from .runner.experiments.baseline1 import figures_command
 
         return figures_command(args, cfg)
     if cmd == "config":

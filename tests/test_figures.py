@@ -12,7 +12,7 @@ from sumo_bireach.config import Config
 from sumo_bireach.netbuild.baseline1 import ARRIVAL_S, ARRIVAL_UD_S
 from sumo_bireach.runner.episode.command import resolve_target
 from sumo_bireach.runner.episode.loop import run_episode
-from sumo_bireach.viz.figures import baseline1, table_markdown
+from sumo_bireach.runner.experiments.baseline1 import baseline1, table_markdown
 from sumo_bireach.viz.frames import key_frame_indices, plot_run
 
 ROOT = Path(__file__).resolve().parents[1]

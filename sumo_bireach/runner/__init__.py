@@ -1,1 +1,1 @@
-"""Running planners on scenarios, a package per job: episode, sweep, analysis, bench."""
+"""Running planners on scenarios, by job: episode, sweep, analysis, bench, experiments."""

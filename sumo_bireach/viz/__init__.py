@@ -1,1 +1,1 @@
-"""matplotlib figures; nothing outside viz/ imports it."""
+"""Drawing only: matplotlib figures of what it is handed (it never imports the runner)."""

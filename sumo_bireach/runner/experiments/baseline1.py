@@ -1,6 +1,6 @@
-"""``sumo-bireach figures``: the paper's Baseline-1 comparison (its Figure 3 d, e, i, j).
+"""``sumo-bireach figures baseline1``: the paper's Baseline-1 comparison (its Figure 3 d, e, i, j).
 
-Runs ``bireach`` and ``leading-edge`` on the two recreated scenarios, draws their speed and
+Runs ``bireach`` and ``leading-edge`` on the two recreated scenarios, has viz draw their speed and
 acceleration profiles and key frames, and writes a table of abrupt brakes, maximum deceleration,
 terminal speed and minimum speed with the percent difference (``baseline1.md``/``.csv``).
 
@@ -19,18 +19,15 @@ import csv
 import dataclasses
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
 
-from ..config import Config
-from ..errors import BireachError
-from ..netbuild.baseline1 import ARRIVALS_S, OTHER_MOVEMENT, with_arrival
-from ..runner.episode.command import resolve_target
-from ..runner.episode.loop import run_episode
-from .frames import plot_run
+from ...config import Config
+from ...errors import BireachError
+from ...netbuild.baseline1 import ARRIVALS_S, OTHER_MOVEMENT, with_arrival
+from ...viz.frames import plot_run
+from ...viz.profiles import Profile, profiles_plot
+from ..episode.command import resolve_target
+from ..episode.loop import EpisodeResult, run_episode
 
 PLANNERS = ("bireach", "leading-edge")
 SCENARIO_FILES = ("orzechowski-1.toml", "orzechowski-2.toml")
@@ -41,7 +38,7 @@ STOPPED_MPS = 0.05  # slower than this counts as standing (the ``stopped_s`` col
 
 
 def default_scenario_dir() -> Path:
-    return Path(__file__).resolve().parents[2] / "scenarios"
+    return Path(__file__).resolve().parents[3] / "scenarios"
 
 
 def _run(rm, sc, planner: str, cfg: Config):
@@ -90,7 +87,9 @@ def baseline1(out_dir: Path, config: Config, scenario_dir: Path | None = None,
                     row, res = _run(rm, other_seed, planner, cfg)
                     spread[key][planner].append(row)
                     seed_runs[planner].append(res)
-        _profiles(profiles, out_dir / f"{key}-profiles.png", key, dpi, seed_runs)
+        profiles_plot({pl: _profile(res) for pl, res in profiles.items()},
+                      out_dir / f"{key}-profiles.png", key, dpi,
+                      {pl: [_profile(res) for res in runs] for pl, runs in seed_runs.items()})
     _table(rows, planners, out_dir)
     _write(out_dir / "baseline1-seeds", seeds_markdown(spread, planners), [
         {"scenario": key, "planner": pl, "run": i, **{c: r[c] for c, _ in METRICS}}
@@ -149,36 +148,11 @@ def arrivals_markdown(scan: dict[float, dict[str, dict]], planners=PLANNERS) -> 
     return "\n".join(lines) + "\n"
 
 
-def _series(res) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    return (np.array([r.t_s for r in res.steps]), np.array([r.ego.speed_mps for r in res.steps]),
-            np.array([r.command.accel_mps2 for r in res.steps]))
-
-
-def _profiles(results: dict, path: Path, title: str, dpi: int,
-              seed_runs: dict | None = None) -> None:
-    """Speed and acceleration of each planner's committed run; its other seeds' speeds faint."""
-    fig, axes = plt.subplots(2, len(results), figsize=(4.2 * len(results), 5.0), sharex=True,
-                             squeeze=False)
-    for col, (planner, res) in enumerate(results.items()):
-        others = (seed_runs or {}).get(planner, [])
-        for other in others:
-            t_o, v_o, _ = _series(other)
-            axes[0, col].plot(t_o, v_o, color="tab:blue", alpha=0.2, linewidth=0.8)
-        t, v, a = _series(res)
-        axes[0, col].plot(t, v, color="tab:blue")
-        axes[0, col].set_ylabel("speed [m/s]")
-        extra = f"; {len(others)} more seeds faint" if others else ""
-        axes[0, col].set_title(f"{planner} ({res.row['outcome']}{extra})", fontsize=9)
-        axes[1, col].step(t, a, where="post", color="tab:red")
-        axes[1, col].axhline(-3.0, color="0.6", linestyle=":", linewidth=0.8)
-        axes[1, col].set_ylabel("acceleration [m/s²]")
-        axes[1, col].set_xlabel("t [s]")
-        for ax in axes[:, col]:
-            ax.grid(alpha=0.3)
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
+def _profile(res: EpisodeResult) -> Profile:
+    """A run's speed and commanded acceleration at each recorded step, for viz."""
+    return Profile(np.array([r.t_s for r in res.steps]),
+                   np.array([r.ego.speed_mps for r in res.steps]),
+                   np.array([r.command.accel_mps2 for r in res.steps]), res.row["outcome"])
 
 
 def _pct(new: float, ref: float) -> str:
