@@ -23,6 +23,7 @@ from ...planners.oracle import plan_from
 from ...planners.st_search import Plan
 from ...scenario import Scenario
 from .loop import scenario_truth
+from .rows import error_text
 
 FEASIBILITY_CSV = "feasibility.csv"
 FEASIBILITY_COLUMNS = (
@@ -65,7 +66,7 @@ def feasibility_row(network: str, index: int, root_seed: int, config: Config,
     row: dict[str, Any] = {c: "" for c in FEASIBILITY_COLUMNS}
     row.update(network=network, scenario_index=index, root_seed=root_seed,
                package_version=__version__, config_hash=config.hash(),
-               error=error.replace("\n", " ")[:500])
+               error=error_text(error))
     if plan is not None:
         row.update(feasible=feasible_text(plan), plan_ends=plan.ends,
                    plan_time_to_goal_s=("" if plan.t_goal_s is None

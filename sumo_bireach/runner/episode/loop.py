@@ -16,7 +16,6 @@ from typing import Any
 import numpy as np
 import shapely
 
-from ... import __version__
 from ...config import Config
 from ...errors import BireachError
 from ...geometry.footprint import overlap_matrix, rectangle_corners
@@ -27,7 +26,7 @@ from ...planners.registry import planner_class, planner_source
 from ...records import RESULT_COLUMNS
 from ...scenario import Scenario, validate_scenario
 from ...sim.session import SumoSession, VehicleState, WorldSnapshot
-from ...sumo_tools import sumo_version
+from .rows import base_row, error_row
 
 ABRUPT_BRAKE_MPS2 = 3.0
 
@@ -136,28 +135,6 @@ def scenario_truth(scenario: Scenario, config: Config, snap: WorldSnapshot | Non
     return tuple(out)
 
 
-def base_row(scenario: Scenario, planner: str, rm: RoadMap, config: Config) -> dict[str, Any]:
-    route = rm.movements.get(scenario.ego.movement_id)
-    return {
-        "network": scenario.network, "scenario_index": scenario.index,
-        "root_seed": scenario.root_seed, "planner": planner,
-        "ego_movement": scenario.ego.movement_id,
-        "ego_direction": route.direction if route else "",
-        "n_others": len(scenario.others), "traffic_model": config.traffic.model.value,
-        "sumo_version": sumo_version(), "package_version": __version__,
-        "config_hash": config.hash(),
-    }
-
-
-def error_row(scenario: Scenario, planner: str, rm: RoadMap, config: Config,
-              message: str) -> dict[str, Any]:
-    """A result row for a run that failed before or during simulation."""
-    row = {c: "" for c in RESULT_COLUMNS}
-    row.update(base_row(scenario, planner, rm, config))
-    row.update(outcome="error", error=message.replace("\n", " ")[:500], steps=0)
-    return row
-
-
 def run_episode(rm: RoadMap, scenario: Scenario, planner_name: str, config: Config,
                 record: bool = False,
                 planner_factory: Callable[..., Any] | None = None,
@@ -174,7 +151,7 @@ def run_episode(rm: RoadMap, scenario: Scenario, planner_name: str, config: Conf
     except Exception as exc:  # one failing run must never kill a sweep
         msg = str(exc) if isinstance(exc, BireachError) else \
             f"{type(exc).__name__}: {exc} [{traceback.extract_tb(exc.__traceback__)[-1].name}]"
-        row = error_row(scenario, planner_name, rm, config, msg)
+        row = error_row(msg, base_row(scenario, planner_name, rm, config))
         row["wall_time_s"] = round(time.perf_counter() - wall0, 4)
         result = EpisodeResult(row)
     result.row["feasible"] = feasible

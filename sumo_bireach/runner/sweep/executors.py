@@ -7,7 +7,9 @@ it must know WHICH task killed it: exactly that task becomes an ``error`` row, t
 replaced, and no other task is lost or repeated. Ray tasks run with ``max_retries=0`` for the same
 reason: a crash is recorded once, not retried into the same crash.
 
-Both executors yield :class:`TaskResult` in completion order; the sweep sorts.
+A task is a :class:`RunTask` (a planner drives a scenario: a runs.csv row) or a
+:class:`FeasibilityTask` (the scenario's feasibility search: a feasibility.csv row). Both
+executors yield :class:`TaskResult` in completion order; the sweep sorts.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from typing import TYPE_CHECKING, Any
 
 from ...config import Config
 from ...errors import InputError
+from ..episode.rows import base_row, error_row, run_columns
 
 if TYPE_CHECKING:
     from typing_extensions import Self
@@ -32,33 +35,40 @@ _THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
                "NUMEXPR_NUM_THREADS", "VECLIB_MAXIMUM_THREADS")
 
 
-FEASIBILITY = ""  # the planner field of a feasibility task
-
-
 def _first_line(exc: BaseException) -> str:
     """The first line of an exception's message (its type's name when it has none)."""
     return (str(exc).strip().splitlines() or [type(exc).__name__])[0]
 
 
 @dataclass(frozen=True)
-class Task:
-    """One run: a scenario of a network, faced by one planner; or, with ``planner`` empty
-    (:data:`FEASIBILITY`), the scenario's feasibility search."""
+class _ScenarioTask:
+    """Work on one scenario: of the network at ``network_path``, index ``index``."""
 
     network: str  # the network's name (from meta.json), part of the scenario's seed
     network_path: str
     index: int
-    planner: str  # a registry name, or "module:Class" for a planner outside the registry
     root_seed: int
+
+
+@dataclass(frozen=True)
+class RunTask(_ScenarioTask):
+    """One run: a scenario faced by one planner; its result is a runs.csv row."""
+
+    planner: str  # a registry name, or "module:Class" for a planner outside the registry
     feasible: str = ""  # the scenario's verdict, copied into the run's row
 
     @property
     def key(self) -> tuple[str, int, str]:
         return self.network, self.index, self.planner
 
-    @property
-    def is_feasibility(self) -> bool:
-        return self.planner == FEASIBILITY
+
+@dataclass(frozen=True)
+class FeasibilityTask(_ScenarioTask):
+    """A scenario's feasibility search (the exact oracle's plan); its result is a row of
+    feasibility.csv."""
+
+
+Task = RunTask | FeasibilityTask
 
 
 @dataclass(frozen=True)
@@ -82,40 +92,28 @@ def resolve_planner(spec: str):
     return planner_class(spec)
 
 
-def bare_error_row(task: Task, config: Config, message: str) -> dict[str, Any]:
-    """An error row for a task whose scenario could not even be built."""
-    from ... import __version__
-    from ...records import RESULT_COLUMNS
-    from ...sumo_tools import sumo_version
-
-    row: dict[str, Any] = {c: "" for c in RESULT_COLUMNS}
-    row.update(network=task.network, scenario_index=task.index, root_seed=task.root_seed,
-               planner=task.planner, feasible=task.feasible, outcome="error",
-               error=message.replace("\n", " ")[:500], steps=0, sumo_version=sumo_version(),
-               package_version=__version__, config_hash=config.hash(),
-               traffic_model=config.traffic.model.value)
-    return row
+def _bare_columns(task: RunTask, config: Config) -> dict[str, Any]:
+    """The columns of a run whose scenario could not even be built."""
+    return run_columns(task.network, task.index, task.root_seed, task.planner, config)
 
 
 def failure_row(task: Task, config: Config, message: str) -> dict[str, Any]:
     """An error row for a task that failed outside :func:`run_episode` (e.g. its worker died),
     with the scenario's own columns filled in where the scenario can be rebuilt."""
-    if task.is_feasibility:
+    if isinstance(task, FeasibilityTask):
         from ..episode.feasibility import feasibility_row
 
         return feasibility_row(task.network, task.index, task.root_seed, config, error=message)
     try:
         from ...network import cached_roadmap
         from ...scenario import generate_scenario
-        from ..episode.loop import error_row
 
         rm = cached_roadmap(task.network_path, config.world)
         sc = generate_scenario(rm, task.root_seed, task.index, config)
-        row = error_row(sc, task.planner, rm, config, message)
-        row["feasible"] = task.feasible
-        return row
+        columns = base_row(sc, task.planner, rm, config)
     except Exception:  # noqa: BLE001 - any failure here still needs its row
-        return bare_error_row(task, config, message)
+        columns = _bare_columns(task, config)
+    return error_row(message, columns, task.feasible)
 
 
 def execute(task: Task, config: Config) -> TaskResult:
@@ -126,13 +124,14 @@ def execute(task: Task, config: Config) -> TaskResult:
         from ...scenario import generate_scenario
         from ..episode.loop import run_episode
 
-        factory = None if task.is_feasibility else resolve_planner(task.planner)
+        feasibility = isinstance(task, FeasibilityTask)
+        factory = None if feasibility else resolve_planner(task.planner)
         rm = cached_roadmap(task.network_path, config.world)
         if rm.name != task.network:
             raise InputError(f"network {task.network_path} is now named {rm.name!r}, "
                              f"not {task.network!r}")
         sc = generate_scenario(rm, task.root_seed, task.index, config)
-        if task.is_feasibility:
+        if feasibility:
             from ..episode.feasibility import compute_feasibility
 
             row = compute_feasibility(rm, sc, config)
@@ -141,8 +140,8 @@ def execute(task: Task, config: Config) -> TaskResult:
                               feasible=task.feasible).row
     except Exception as exc:  # noqa: BLE001 - one bad task never stops a sweep
         msg = f"{type(exc).__name__}: {exc}"
-        row = failure_row(task, config, msg) if task.is_feasibility else \
-            bare_error_row(task, config, msg)
+        row = failure_row(task, config, msg) if isinstance(task, FeasibilityTask) else \
+            error_row(msg, _bare_columns(task, config), task.feasible)
     return TaskResult(task, row, time.process_time() - cpu0)
 
 

@@ -41,7 +41,7 @@ from ..episode.feasibility import (
     format_feasibility,
     read_feasibility,
 )
-from .executors import FEASIBILITY, Task, make_executor, resolve_planner, usable_cores
+from .executors import FeasibilityTask, RunTask, make_executor, resolve_planner, usable_cores
 from .journal import RunsJournal, finalize_runs
 from .progress import Progress, format_duration
 
@@ -278,8 +278,8 @@ def run_sweep(networks: Sequence[NetworkRef], planners: Sequence[str], scenarios
 def _sweep(networks, planners, scenarios, root_seed, out, config, executor, executor_kind, jobs,
            ray_address, force, progress, task_timeout_s) -> SweepResult:
     done = prepare_results(out, config, root_seed, force)
-    wanted = [Task(n.name, str(n.path), i, p, root_seed)
-              for n in networks for i in range(scenarios) for p in planners]
+    wanted = [RunTask(network=n.name, network_path=str(n.path), index=i, root_seed=root_seed,
+                      planner=p) for n in networks for i in range(scenarios) for p in planners]
     todo = [t for t in wanted if t.key not in done]
     resumed = len(wanted) - len(todo)
     cpu: dict[str, float] = defaultdict(float)
@@ -329,7 +329,7 @@ def _sweep(networks, planners, scenarios, root_seed, out, config, executor, exec
                        error_rows=errors, cpu_s=dict(cpu), sims=dict(sims))
 
 
-def _feasibility_phase(out: Path, todo: list[Task], executor, progress: bool,
+def _feasibility_phase(out: Path, todo: list[RunTask], executor, progress: bool,
                        config: Config) -> dict[tuple[str, int], str]:
     """Make sure every scenario of ``todo`` has its feasibility verdict in feasibility.csv (one
     search per scenario, in parallel; rows that failed are tried again); returns the verdicts
@@ -339,7 +339,7 @@ def _feasibility_phase(out: Path, todo: list[Task], executor, progress: bool,
     path = out / FEASIBILITY_CSV
     known = read_feasibility(path)
     scen = {(t.network, t.index): t for t in todo}
-    need = [Task(t.network, t.network_path, t.index, FEASIBILITY, t.root_seed)
+    need = [FeasibilityTask(t.network, t.network_path, t.index, t.root_seed)
             for k, t in sorted(scen.items()) if k not in known or known[k]["error"]]
     if need:
         bar = Progress(len(need), enabled=progress, label="feasibility")
