@@ -28,7 +28,7 @@ from pathlib import Path
 
 from ...config import Config, config_from_dict, tomllib
 from ...errors import InputError
-from ...outputs import atomic_write_text
+from ...outputs import atomic_write_text, check_output_dir
 from ...records import RUNS_CSV, format_row, read_runs, row_key
 from ..analysis.figures import REPORT_FIGURES
 from ..analysis.report import SUMMARY_CSV, TABLE_MD, write_reports
@@ -57,6 +57,37 @@ class NetworkRef:
 
     name: str
     path: Path
+
+
+@dataclass(frozen=True)
+class SweepRequest:
+    """A checked sweep request (see :func:`run_sweep`): every (network, scenario index below
+    ``scenarios``, planner) of root seed ``root_seed`` under ``config``, into ``out``, on the
+    executor that ``executor_kind``/``jobs``/``ray_address``/``task_timeout_s`` describe."""
+
+    networks: tuple[NetworkRef, ...]
+    planners: tuple[str, ...]
+    scenarios: int
+    root_seed: int
+    out: Path
+    config: Config
+    executor_kind: str = "local"
+    jobs: int | None = None
+    ray_address: str | None = None
+    force: bool = False  # start over when ``out`` holds another sweep's results
+    progress: bool = True  # draw progress bars on stderr
+    task_timeout_s: float | None = None
+
+    def tasks(self) -> list[RunTask]:
+        """Every run of the request, by network, scenario index, then planner."""
+        return [RunTask(network=n.name, network_path=str(n.path), index=i,
+                        root_seed=self.root_seed, planner=p)
+                for n in self.networks for i in range(self.scenarios) for p in self.planners]
+
+    def new_executor(self):
+        """The executor this request describes (the caller closes it)."""
+        return make_executor(self.executor_kind, self.config, self.jobs, self.ray_address,
+                             self.task_timeout_s)
 
 
 @dataclass
@@ -264,22 +295,23 @@ def run_sweep(networks: Sequence[NetworkRef], planners: Sequence[str], scenarios
     planners = check_planners(planners)
     check_oracle(planners, config)
     out = Path(out)
-    from ...outputs import check_output_dir
-
     check_output_dir(out, "--out")
+    request = SweepRequest(tuple(networks), tuple(planners), scenarios, root_seed, out, config,
+                           executor_kind=executor_kind, jobs=jobs, ray_address=ray_address,
+                           force=force, progress=progress, task_timeout_s=task_timeout_s)
     lock = lock_results(out)
     try:
-        return _sweep(networks, planners, scenarios, root_seed, out, config, executor,
-                      executor_kind, jobs, ray_address, force, progress, task_timeout_s)
+        return _sweep(request, executor)
     finally:
         lock.close()
 
 
-def _sweep(networks, planners, scenarios, root_seed, out, config, executor, executor_kind, jobs,
-           ray_address, force, progress, task_timeout_s) -> SweepResult:
-    done = prepare_results(out, config, root_seed, force)
-    wanted = [RunTask(network=n.name, network_path=str(n.path), index=i, root_seed=root_seed,
-                      planner=p) for n in networks for i in range(scenarios) for p in planners]
+def _sweep(request: SweepRequest, executor) -> SweepResult:
+    """Run the missing runs of ``request`` (on ``executor``, or on one of the request's own) and
+    write the results folder."""
+    out, config, progress = request.out, request.config, request.progress
+    done = prepare_results(out, config, request.root_seed, request.force)
+    wanted = request.tasks()
     todo = [t for t in wanted if t.key not in done]
     resumed = len(wanted) - len(todo)
     cpu: dict[str, float] = defaultdict(float)
@@ -288,7 +320,7 @@ def _sweep(networks, planners, scenarios, root_seed, out, config, executor, exec
     t0 = time.monotonic()
     owned = executor is None and bool(todo)
     if owned:
-        executor = make_executor(executor_kind, config, jobs, ray_address, task_timeout_s)
+        executor = request.new_executor()
     bar = None
     try:
         if todo:
