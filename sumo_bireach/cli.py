@@ -190,25 +190,15 @@ def _dispatch(args) -> int:
         print(summary.format())
         return 0
     if cmd == "run":
-        from .runner.episode.command import run_command
-
-        return run_command(args, cfg)
+        return _cmd_run(args, cfg)
     if cmd == "sweep":
-        from .runner.sweep.sweep import sweep_command
-
-        return sweep_command(args, cfg)
+        return _cmd_sweep(args, cfg)
     if cmd == "report":
-        from .runner.analysis.command import report_command
-
-        return report_command(args, cfg)
+        return _cmd_report(args, cfg)
     if cmd == "bench":
-        from .runner.bench.calls import bench_command
-
-        return bench_command(args, cfg)
+        return _cmd_bench(args, cfg)
     if cmd == "figures":
-        from .runner.experiments.baseline1 import figures_command
-
-        return figures_command(args, cfg)
+        return _cmd_figures(args, cfg)
     if cmd == "config":
         if args.out:
             from .outputs import check_output_file
@@ -220,6 +210,60 @@ def _dispatch(args) -> int:
             sys.stdout.write(cfg.to_toml())
         return 0
     raise BireachError(f"unknown command {cmd}")  # pragma: no cover
+
+
+# The handlers of the subcommands whose work lives in the runner: each reads the parsed arguments
+# and calls its command with explicit parameters.
+
+
+def _cmd_run(args, cfg) -> int:
+    from .runner.episode.command import RunOutputs, run_command
+
+    outputs = RunOutputs(trace=args.trace, plot=args.plot, frames=args.frames,
+                         animate=args.animate, export_sumo=args.export_sumo,
+                         explain=args.explain, save_scenario=args.save_scenario)
+    return run_command(args.target, cfg, planner=args.planner, seed=args.seed, index=args.index,
+                       as_json=args.json, outputs=outputs, config_file=args.config,
+                       config_sets=args.sets)
+
+
+def _cmd_sweep(args, cfg) -> int:
+    from .runner.sweep.sweep import sweep_command
+
+    return sweep_command(args.paths, cfg, planners=args.planners, scenarios=args.scenarios,
+                         root_seed=args.seed, out=args.out, executor_kind=args.executor,
+                         jobs=args.jobs, ray_address=args.ray_address, force=args.force,
+                         progress=not args.no_progress,
+                         task_timeout_s=args.task_timeout or None)  # 0: no limit
+
+
+def _cmd_report(args, cfg) -> int:
+    from .runner.analysis.command import report_command
+
+    return report_command(args.results, out=args.out, compare_pairs=args.compare,
+                          as_json=args.json)
+
+
+def _cmd_bench(args, cfg) -> int:
+    if args.bench_command == "sweep":
+        from .runner.bench.sweep import bench_sweep_command
+
+        return bench_sweep_command(cfg, planners=args.planners, rounds=args.rounds,
+                                   as_json=args.json)
+    from .runner.bench.calls import bench_feasibility_command, bench_planners_command
+
+    if args.bench_command == "feasibility":
+        return bench_feasibility_command(cfg, scenarios=args.scenarios, as_json=args.json)
+    return bench_planners_command(cfg, planners=args.planners, particles=args.particles,
+                                  calls=args.calls, as_json=args.json)
+
+
+def _cmd_figures(args, cfg) -> int:
+    if args.figures_command == "baseline1":
+        from .runner.experiments.baseline1 import baseline1_command
+
+        return baseline1_command(args.out, cfg, seeds=args.seeds)
+    raise BireachError(f"unknown figure {args.figures_command}")  # pragma: no cover
 
 
 def main(argv: list[str] | None = None) -> int:

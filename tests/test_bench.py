@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 from pathlib import Path
 
@@ -10,7 +9,7 @@ import pytest
 
 from sumo_bireach.config import Config
 from sumo_bireach.runner.bench import calls as bench
-from sumo_bireach.runner.bench.calls import bench_command
+from sumo_bireach.runner.bench.calls import bench_feasibility_command, bench_planners_command
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -19,9 +18,8 @@ pytestmark = pytest.mark.sumo
 
 def test_bench_planners_json_has_light_and_heavy_cases(capsys, monkeypatch):
     monkeypatch.setattr(bench, "NETWORKS_ROOT", ROOT / "networks")
-    args = argparse.Namespace(bench_command="planners", planners=["bireach", "naive"],
-                              particles=[100], calls=3, json=True)
-    assert bench_command(args, Config()) == 0
+    assert bench_planners_command(Config(), planners=["bireach", "naive"], particles=[100],
+                                  calls=3, as_json=True) == 0
     records = json.loads(capsys.readouterr().out)
     keys = {"planner", "particles", "case", "occluded_m", "median_ms", "p95_ms"}
     assert all(keys <= set(r) for r in records)
@@ -40,8 +38,7 @@ def test_bench_planners_json_has_light_and_heavy_cases(capsys, monkeypatch):
 
 def test_bench_feasibility_reports_search_and_baseline_times(capsys, monkeypatch):
     monkeypatch.setattr(bench, "NETWORKS_ROOT", ROOT / "networks" / "synthetic")
-    args = argparse.Namespace(bench_command="feasibility", scenarios=3, json=True)
-    assert bench_command(args, Config()) == 0
+    assert bench_feasibility_command(Config(), scenarios=3, as_json=True) == 0
     rec = json.loads(capsys.readouterr().out)
     assert rec["networks"] == 1 and rec["scenarios"] == 3 and 0 <= rec["feasible"] <= 3
     assert 0 < rec["search_median_ms"] <= rec["search_p95_ms"] <= rec["search_max_ms"]

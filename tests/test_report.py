@@ -6,7 +6,6 @@ from __future__ import annotations
 import csv
 import gzip
 import io
-from argparse import Namespace
 from pathlib import Path
 
 import pytest
@@ -211,8 +210,7 @@ def test_report_command_rebuilds_files_and_draws(tmp_path, capsys):
     res.mkdir()
     _write_runs(res / "runs.csv", rows)
     write_reports(read_rows(res / "runs.csv"), tmp_path / "expected")
-    assert report_command(Namespace(results=res, out=None, compare=["naive,bireach"],
-                                    json=False), None) == 0
+    assert report_command(res, out=None, compare_pairs=["naive,bireach"], as_json=False) == 0
     for name in ("summary.csv", "table.md"):
         assert (res / name).read_bytes() == (tmp_path / "expected" / name).read_bytes()
     for png in ("collision_rate_by_intersection.png", "terminal_speed.png", "outcomes.png"):
@@ -223,11 +221,10 @@ def test_report_command_rebuilds_files_and_draws(tmp_path, capsys):
     gz = tmp_path / "gz"
     gz.mkdir()
     (gz / "runs.csv.gz").write_bytes(gzip.compress((res / "runs.csv").read_bytes(), mtime=0))
-    assert report_command(Namespace(results=gz, out=None, compare=[], json=False), None) == 0
+    assert report_command(gz, out=None, compare_pairs=[], as_json=False) == 0
     assert (gz / "table.md").read_bytes() == (res / "table.md").read_bytes()
     with pytest.raises(InputError, match="not in the runs"):
-        report_command(Namespace(results=res, out=None, compare=["naive,oracle"], json=False),
-                       None)
+        report_command(res, out=None, compare_pairs=["naive,oracle"], as_json=False)
 
 
 # --- progress.py --------------------------------------------------------------------------------

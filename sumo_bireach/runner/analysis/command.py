@@ -39,22 +39,29 @@ def _pairs_arg(specs: Sequence[str], planners: set[str]) -> list[tuple[str, str]
     return pairs
 
 
-def report_command(args, cfg) -> int:
+def report_command(results: Path, *, out: Path | None = None,
+                   compare_pairs: Sequence[str] = (), as_json: bool = False) -> int:
     """``sumo-bireach report DIR [--out DIR] [--compare A,B] [--json]``: summary.csv, table.md
-    and PNGs from runs.csv (or runs.csv.gz)."""
-    results = Path(args.results)
+    and PNGs from runs.csv (or runs.csv.gz).
+
+    Args:
+        results: a results folder, or its runs file.
+        out: where to write (default: the results folder).
+        compare_pairs: paired comparisons to print, each ``"A,B"``.
+        as_json: print the table's numbers as JSON instead of the tables.
+    """
+    results = Path(results)
     runs_path = find_runs(results)
-    out = Path(args.out) if getattr(args, "out", None) is not None else \
-        (results if results.is_dir() else results.parent)
+    out = Path(out) if out is not None else (results if results.is_dir() else results.parent)
     rows = read_rows(runs_path)
     if not rows:
         raise InputError(f"{runs_path}: no runs")
     planners = {r["planner"] for r in rows}
-    pairs = _pairs_arg(getattr(args, "compare", None) or [], planners)
+    pairs = _pairs_arg(compare_pairs, planners)
     summary_path, table_path, table = write_reports(rows, out)
     pngs = draw_report_figures(rows, out)
     extra = [compare(rows, a, b) for a, b in pairs]
-    if getattr(args, "json", False):
+    if as_json:
         data = table_data(rows)
         data["compare"] = extra
         print(json.dumps(data, sort_keys=True, default=_json_default))

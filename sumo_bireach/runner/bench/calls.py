@@ -201,23 +201,24 @@ def format_bench(records: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def bench_command(args, cfg: Config) -> int:
-    """Entry point of ``sumo-bireach bench planners`` and ``bench sweep``."""
-    if args.bench_command == "sweep":
-        from .sweep import bench_sweep_command
-
-        return bench_sweep_command(args, cfg)
-    if args.bench_command == "feasibility":
-        rec = run_bench_feasibility(cfg, int(args.scenarios))
-        print(json.dumps(rec) if args.json else format_bench_feasibility(rec))
-        return 0
-    records = run_bench(cfg, args.planners, list(args.particles), int(args.calls))
-    if args.json:
+def bench_planners_command(config: Config, *, planners: list[str] | None,
+                           particles: list[int], calls: int, as_json: bool = False) -> int:
+    """``sumo-bireach bench planners``: :func:`run_bench`'s records, printed as a table (or
+    JSON) with the networks of its cases."""
+    records = run_bench(config, planners, list(particles), int(calls))
+    if as_json:
         print(json.dumps(records))
     else:
         print(format_bench(records))
         nets = sorted({(r["case"], r["network"]) for r in records})
         print("cases: " + "; ".join(f"{c} = {n}" for c, n in nets))
+    return 0
+
+
+def bench_feasibility_command(config: Config, *, scenarios: int, as_json: bool = False) -> int:
+    """``sumo-bireach bench feasibility``: :func:`run_bench_feasibility`'s record, printed."""
+    rec = run_bench_feasibility(config, int(scenarios))
+    print(json.dumps(rec) if as_json else format_bench_feasibility(rec))
     return 0
 
 

@@ -192,12 +192,13 @@ def _num(x, digits: int = 3) -> str:
     return "-" if x is None else f"{x:.{digits}f}"
 
 
-def bench_sweep_command(args, cfg: Config) -> int:
-    """``sumo-bireach bench sweep [--planners ...] [--rounds R] [--json]``."""
+def bench_sweep_command(config: Config, *, planners: list[str] | None = None,
+                        rounds: int = ROUNDS, as_json: bool = False) -> int:
+    """``sumo-bireach bench sweep [--planners ...] [--rounds R] [--json]``: :func:`run_bench`'s
+    records, printed as a table (with the load average before it) or JSON."""
     load = _load_average()
-    records, nets = run_bench(cfg, getattr(args, "planners", None),
-                              rounds=int(getattr(args, "rounds", ROUNDS)))
-    if getattr(args, "json", False):
+    records, nets = run_bench(config, planners, rounds=int(rounds))
+    if as_json:
         print(json.dumps(records))
     else:
         print(format_bench(records, nets, load_before=load))

@@ -7,11 +7,14 @@ import json
 import shutil
 import sys
 import tempfile
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ...config import Config, load_config
 from ...errors import InputError
-from ...network import load_roadmap
+from ...network import RoadMap, load_roadmap
 from ...outputs import check_output_dir, check_output_file
 from ...planners.registry import planner_class
 from ...records import TRACE_COLUMNS
@@ -20,21 +23,24 @@ from ...sim.export import FCD_FILE, export_sumo, fcd_args
 from .explain import write_explain
 from .loop import EpisodeResult, run_episode
 
+if TYPE_CHECKING:
+    from ...planners.st_search import Plan
+
 
 def resolve_target(target: str | Path, seed: int, index: int, config: Config,
-                   args=None) -> tuple[Scenario, object, Config]:
+                   config_file: str | Path | None = None, config_sets: Sequence[str] = ()
+                   ) -> tuple[Scenario, RoadMap, Config]:
     """A network folder (scenario from seed/index) or a scenario file -> (scenario, map, config).
 
-    A scenario file's own ``[config]`` table sits between the defaults and the user's
-    ``--config``/``--set``.
+    A scenario file's own ``[config]`` table sits between the defaults and the user's config
+    (``config_file``, then each of ``config_sets``: the command line's ``--config``/``--set``).
     """
     p = Path(target)
     if p.is_file() and p.suffix == ".toml":
         sc = read_scenario(p)
         if sc.config_overrides:
             base = Config().merged(sc.config_overrides)
-            config = load_config(getattr(args, "config", None), getattr(args, "sets", ()),
-                                 base=base)
+            config = load_config(config_file, tuple(config_sets), base=base)
         rm = load_roadmap(sc.network_path, config.world)
         validate_scenario(sc, rm)
         return sc, rm, config
@@ -65,24 +71,56 @@ def format_row(row: dict) -> str:
     return "\n".join(f"{k:<{width}}  {v}" for k, v in row.items() if v != "")
 
 
-def check_outputs(args) -> None:
-    """Every output path of ``run``, checked before anything runs."""
-    check_output_file(args.trace, "--trace")
-    check_output_dir(args.plot, "--plot")
-    check_output_dir(args.export_sumo, "--export-sumo")
-    check_output_file(args.save_scenario, "--save-scenario")
-    if getattr(args, "explain", None) is not None:
-        check_output_file(args.explain, "--explain")
+@dataclass(frozen=True)
+class RunOutputs:
+    """What ``run`` writes besides the row it prints; None: not written."""
+
+    trace: Path | None = None  # the per-step trace (CSV)
+    plot: Path | None = None  # a folder for the key frames and the oracle's plan (PNG)
+    frames: int = 6  # key frames to draw
+    animate: bool = False  # with ``plot``: also the animated run.gif
+    export_sumo: Path | None = None  # a folder for a .sumocfg that replays the run
+    explain: Path | None = None  # the planner's explanation of every step (CSV)
+    save_scenario: Path | None = None  # the scenario (TOML)
+
+    @property
+    def record(self) -> bool:
+        """Whether the run must keep its steps."""
+        return bool(self.trace or self.plot or self.explain)
+
+    def check(self) -> None:
+        """Every output path, checked before anything runs."""
+        check_output_file(self.trace, "--trace")
+        check_output_dir(self.plot, "--plot")
+        check_output_dir(self.export_sumo, "--export-sumo")
+        check_output_file(self.save_scenario, "--save-scenario")
+        check_output_file(self.explain, "--explain")
 
 
-def run_command(args, config: Config) -> int:
-    planner_class(args.planner)  # an unknown planner fails before SUMO starts
-    check_outputs(args)
-    sc, rm, config = resolve_target(args.target, args.seed, args.index, config, args)
-    record = bool(args.trace or args.plot or getattr(args, "explain", None))
+def run_command(target: str | Path, config: Config, *, planner: str, seed: int, index: int,
+                as_json: bool = False, outputs: RunOutputs = RunOutputs(),
+                config_file: str | Path | None = None, config_sets: Sequence[str] = ()) -> int:
+    """``sumo-bireach run``: simulate one scenario with one planner, print its row and write
+    ``outputs``; returns the exit status (1 when the run failed).
+
+    Args:
+        target: a network folder (the scenario from ``seed`` and ``index``) or a scenario file.
+        config: the resolved config; a scenario file's own ``[config]`` goes under
+            ``config_file`` and ``config_sets`` (see :func:`resolve_target`).
+        planner: the planner's name.
+        seed: root seed of the scenario.
+        index: scenario index.
+        as_json: print the row as one JSON object (else one ``column  value`` line each).
+        outputs: the files to write.
+        config_file: the user's config file, if any.
+        config_sets: the user's ``SECTION.KEY=VALUE`` overrides.
+    """
+    planner_class(planner)  # an unknown planner fails before SUMO starts
+    outputs.check()
+    sc, rm, config = resolve_target(target, seed, index, config, config_file, config_sets)
     from .feasibility import applies, check_oracle, feasible_text, scenario_plan
 
-    check_oracle([args.planner], config)
+    check_oracle([planner], config)
     plan = None
     try:
         if applies(config):
@@ -90,41 +128,47 @@ def run_command(args, config: Config) -> int:
     except Exception as exc:  # noqa: BLE001 - the run itself reports what is wrong
         print(f"sumo-bireach: warning: feasibility search failed: {exc}", file=sys.stderr)
     with tempfile.TemporaryDirectory(prefix="sumo-bireach-export-") as tmp:
-        extra = fcd_args(Path(tmp) / FCD_FILE) if args.export_sumo else ()
-        result = run_episode(rm, sc, args.planner, config, record=record,
+        extra = fcd_args(Path(tmp) / FCD_FILE) if outputs.export_sumo else ()
+        result = run_episode(rm, sc, planner, config, record=outputs.record,
                              feasible=feasible_text(plan), sumo_extra_args=extra)
         row = result.row
-        if args.json:
+        if as_json:
             print(json.dumps(row, sort_keys=False))
         else:
             print(format_row(row))
         if row["outcome"] == "error":
             print(f"sumo-bireach: error: the run failed: {row['error']}", file=sys.stderr)
             return 1
-        if args.export_sumo:
-            out = Path(args.export_sumo)
+        if outputs.export_sumo:
+            out = Path(outputs.export_sumo)
             out.mkdir(parents=True, exist_ok=True)
             shutil.move(str(Path(tmp) / FCD_FILE), out / FCD_FILE)
             export_sumo(sc, rm, config, out, float(row["sim_time_s"]))
-    if args.save_scenario:
-        sc.write(args.save_scenario)
-    if args.trace:
-        write_trace(result, args.trace)
-    if getattr(args, "explain", None):
-        write_explain(result, args.explain)
-    if args.plot:
-        from ...viz.frames import plot_run
-
-        plot_run(result, rm, sc, config, args.plot, n_frames=args.frames, animate=args.animate)
-        if plan is not None:
-            from ...viz.plan_plot import draw_plan
-
-            driven = None
-            if args.planner != "oracle" and result.steps:
-                driven = (args.planner, [r.t_s for r in result.steps],
-                          [r.ego.s_m for r in result.steps])
-            draw_plan(plan, rm.movements[sc.ego.movement_id], sc.ego.goal_front_s_m,
-                      config.ego.length_m, Path(args.plot) / "plan_st.png",
-                      title=f"{sc.network} #{sc.index} (seed {sc.root_seed}): oracle plan",
-                      driven=driven)
+    if outputs.save_scenario:
+        sc.write(outputs.save_scenario)
+    if outputs.trace:
+        write_trace(result, outputs.trace)
+    if outputs.explain:
+        write_explain(result, outputs.explain)
+    if outputs.plot:
+        _draw(result, rm, sc, config, plan, planner, outputs)
     return 0
+
+
+def _draw(result: EpisodeResult, rm: RoadMap, sc: Scenario, config: Config, plan: Plan | None,
+          planner: str, outputs: RunOutputs) -> None:
+    """The key frames (and GIF) of the run, and the oracle's plan beside the driven profile."""
+    from ...viz.frames import plot_run
+
+    plot_run(result, rm, sc, config, outputs.plot, n_frames=outputs.frames,
+             animate=outputs.animate)
+    if plan is not None:
+        from ...viz.plan_plot import draw_plan
+
+        driven = None
+        if planner != "oracle" and result.steps:
+            driven = (planner, [r.t_s for r in result.steps], [r.ego.s_m for r in result.steps])
+        draw_plan(plan, rm.movements[sc.ego.movement_id], sc.ego.goal_front_s_m,
+                  config.ego.length_m, Path(outputs.plot) / "plan_st.png",
+                  title=f"{sc.network} #{sc.index} (seed {sc.root_seed}): oracle plan",
+                  driven=driven)

@@ -184,13 +184,12 @@ def _table(rows, planners, out_dir: Path) -> None:
                 w.writerow([key, planner, row["outcome"]] + [row[c] for c, _ in METRICS])
 
 
-def figures_command(args, config: Config) -> int:
-    if args.figures_command == "baseline1":
-        rows = baseline1(args.out, config, seeds=args.seeds)
-        print(table_markdown(rows))
-        for name in ("baseline1-seeds.md", "baseline1-arrivals.md"):
-            if (args.out / name).is_file():
-                print((args.out / name).read_text())
-        print(f"wrote {args.out}")
-        return 0
-    raise BireachError(f"unknown figure {args.figures_command}")  # pragma: no cover
+def baseline1_command(out: Path, config: Config, *, seeds: int = SEEDS) -> int:
+    """``sumo-bireach figures baseline1``: :func:`baseline1` into ``out``, its tables printed."""
+    rows = baseline1(out, config, seeds=seeds)
+    print(table_markdown(rows))
+    for name in ("baseline1-seeds.md", "baseline1-arrivals.md"):
+        if (out / name).is_file():
+            print((out / name).read_text())
+    print(f"wrote {out}")
+    return 0

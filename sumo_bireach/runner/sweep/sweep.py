@@ -407,17 +407,21 @@ def format_result(res: SweepResult, jobs_text: str) -> str:
     return "\n".join(lines)
 
 
-def sweep_command(args, cfg: Config) -> int:
-    """``sumo-bireach sweep PATH...``; see the module docstring for resume rules."""
-    networks = find_networks(args.paths)
-    jobs = args.jobs
-    if args.executor == "local" and jobs is None:
+def sweep_command(paths: Sequence[str | Path], config: Config, *,
+                  planners: Sequence[str] | None, scenarios: int, root_seed: int, out: Path,
+                  executor_kind: str = "local", jobs: int | None = None,
+                  ray_address: str | None = None, force: bool = False, progress: bool = True,
+                  task_timeout_s: float | None = None) -> int:
+    """``sumo-bireach sweep PATH...``: :func:`run_sweep` over the networks found in ``paths``
+    (see :func:`find_networks`), then its summary printed; see the module docstring for the
+    resume rules. ``jobs`` defaults to the usable cores with the local executor."""
+    networks = find_networks(paths)
+    if executor_kind == "local" and jobs is None:
         jobs = usable_cores()
-    res = run_sweep(networks, args.planners, args.scenarios, args.seed, args.out, cfg,
-                    executor_kind=args.executor, jobs=jobs, ray_address=args.ray_address,
-                    force=args.force, progress=not args.no_progress,
-                    task_timeout_s=args.task_timeout or None)
-    where = (f"{jobs} job{'s' if jobs != 1 else ''}, local" if args.executor == "local"
-             else f"ray{' at ' + args.ray_address if args.ray_address else ''}")
+    res = run_sweep(networks, planners, scenarios, root_seed, out, config,
+                    executor_kind=executor_kind, jobs=jobs, ray_address=ray_address,
+                    force=force, progress=progress, task_timeout_s=task_timeout_s)
+    where = (f"{jobs} job{'s' if jobs != 1 else ''}, local" if executor_kind == "local"
+             else f"ray{' at ' + ray_address if ray_address else ''}")
     print(format_result(res, where))
     return 0
