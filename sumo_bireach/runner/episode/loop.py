@@ -160,96 +160,164 @@ def run_episode(rm: RoadMap, scenario: Scenario, planner_name: str, config: Conf
     return result
 
 
-def _run(rm, scenario, planner_name, cls, config: Config, record, wall0,
-         sumo_extra_args: tuple[str, ...] = ()) -> EpisodeResult:
+def _run(rm: RoadMap, scenario: Scenario, planner_name: str, cls, config: Config, record: bool,
+         wall0: float, sumo_extra_args: tuple[str, ...] = ()) -> EpisodeResult:
+    """The episode itself: every step, measure the ego, check the end, sense, plan and command;
+    then the row's metrics. Raises what SUMO or the planner raise."""
     route = rm.movements[scenario.ego.movement_id]
-    others_mv = {o.vehicle_id: rm.movements[o.movement_id] for o in scenario.others}
+    loop = _Loop(rm, scenario, route, config, getattr(cls, "uses_oracle", False))
     planner = cls(config, rm, route, scenario.component_rng(0))
-    uses_oracle = getattr(cls, "uses_oracle", False)
-    dt = config.sim.step_s
-    static = rm.occluder_segments
-    steps: list[StepRecord] = []
-    speeds: list[float] = []
-    observed_ever: set[str] = set()
-    min_dist = math.inf
-    outcome, t_goal, coll_other, coll_t = "timeout", None, "", None
-    prev_speed = None
-    t = 0.0
     with SumoSession(scenario, rm, config, sumo_extra_args) as sess:
-        snap = sess.step()
-        while snap.ego is None:  # the ego departs at t = 0 of the scenario
-            snap = sess.step()
-            if snap.t_s > 1.0:
-                raise BireachError("the ego vehicle was not inserted by SUMO")
+        snap = _insert_ego(sess)
         while True:
-            t = snap.t_s
-            ego_st = snap.ego
-            if ego_st is None:  # SUMO removed it at the end of its route: past the goal
-                outcome, t_goal = "goal", t
+            ego = loop.measure(snap)
+            end = loop.end(snap, ego)
+            if end is not None:
                 break
-            s_e = _s_on(route, ego_st)
-            accel = 0.0 if prev_speed is None else (ego_st.speed_mps - prev_speed) / dt
-            prev_speed = ego_st.speed_mps
-            speeds.append(ego_st.speed_mps)
-            ego_c = _corners(ego_st)
-            oth_c = _all_corners(snap.others)
-            if len(snap.others):
-                hit, min_dist = _contact(ego_st, ego_c, snap.others, oth_c, min_dist)
-                if hit is not None:
-                    outcome, coll_t, coll_other = "collision", t, snap.others[hit].vehicle_id
-                    break
-            if s_e + 0.5 * ego_st.length_m >= scenario.ego.goal_front_s_m - 1e-9:
-                outcome, t_goal = "goal", t
-                break
-            if t >= config.sim.timeout_s - 1e-9:
-                outcome = "timeout"
-                break
-            vis = compute_visibility((ego_st.x_m, ego_st.y_m), static, oth_c,
-                                     config.sensor.range_m, config.sensor.n_bins)
-            observed = tuple(VehicleObs(o.vehicle_id, o.x_m, o.y_m, o.heading_rad, o.speed_mps,
-                                        o.lane_id, o.lane_pos_m, o.length_m, o.width_m)
-                             for o, seen in zip(snap.others, vis.observed, strict=True) if seen)
-            observed_ever.update(o.vehicle_id for o in observed)
-            truth = scenario_truth(scenario, config, snap, others_mv) if uses_oracle else None
-            ego_obs = _ego_obs(ego_st, s_e, accel)
-            obs = Observation(t_s=t, step_s=dt, ego=ego_obs, route=route, roadmap=rm,
-                              visibility=vis, observed=observed, truth=truth,
-                              goal_front_s_m=scenario.ego.goal_front_s_m)
+            obs = loop.sense(snap, ego)
             cmd = planner.plan(obs)
-            v_cmd = min(max(ego_st.speed_mps + cmd.accel_mps2 * dt, 0.0),
-                        config.ego.speed_max_mps)
+            v_cmd = _speed_command(ego.state, cmd, config)
             sess.set_ego_speed(v_cmd)
             if record:
-                seen_ids = tuple(o.vehicle_id for o in observed)
-                steps.append(StepRecord(t, snap, ego_obs, vis, seen_ids, cmd, v_cmd,
-                                        planner.timings_ms[-1]))
+                loop.steps.append(StepRecord(obs.t_s, snap, obs.ego, obs.visibility,
+                                             tuple(o.vehicle_id for o in obs.observed), cmd,
+                                             v_cmd, planner.timings_ms[-1]))
             snap = sess.step()
-    sp = np.array(speeds)
+    row = _result_row(base_row(scenario, planner_name, rm, config), loop, end,
+                      planner.timings_ms, config.sim.step_s)
+    row["wall_time_s"] = round(time.perf_counter() - wall0, 4)
+    return EpisodeResult(row, loop.steps)
+
+
+def _insert_ego(sess: SumoSession) -> WorldSnapshot:
+    """Step until SUMO has inserted the ego (it departs at t = 0 of the scenario)."""
+    snap = sess.step()
+    while snap.ego is None:
+        snap = sess.step()
+        if snap.t_s > 1.0:
+            raise BireachError("the ego vehicle was not inserted by SUMO")
+    return snap
+
+
+@dataclass(frozen=True)
+class _Ego:
+    """The ego at one step, as the loop measures it."""
+
+    state: VehicleState
+    s_m: float  # its centre's arc length along its route
+    accel_mps2: float  # from its last two speeds (0 at the first step)
+    corners: np.ndarray  # its footprint
+    others_corners: np.ndarray  # every other vehicle's footprint, in the snapshot's order
+
+
+@dataclass(frozen=True)
+class _End:
+    """How and when the episode ended."""
+
+    outcome: str  # goal, collision or timeout
+    t_s: float
+    collision_other: str = ""  # the vehicle the ego collided with
+
+
+class _Loop:
+    """What the loop keeps between steps: the ego's speeds so far, the vehicles it has observed,
+    its closest approach to another, and (on request) every step."""
+
+    def __init__(self, rm: RoadMap, scenario: Scenario, route, config: Config,
+                 uses_oracle: bool) -> None:
+        self.rm, self.scenario, self.route, self.config = rm, scenario, route, config
+        self.others_mv = {o.vehicle_id: rm.movements[o.movement_id] for o in scenario.others}
+        self.uses_oracle = uses_oracle
+        self.speeds: list[float] = []
+        self.observed_ever: set[str] = set()
+        self.min_dist = math.inf
+        self.steps: list[StepRecord] = []
+        self._prev_speed: float | None = None
+
+    def measure(self, snap: WorldSnapshot) -> _Ego | None:
+        """The ego in this snapshot; None once SUMO removed it at the end of its route (past
+        the goal)."""
+        st = snap.ego
+        if st is None:
+            return None
+        s_e = _s_on(self.route, st)
+        dt = self.config.sim.step_s
+        accel = 0.0 if self._prev_speed is None else (st.speed_mps - self._prev_speed) / dt
+        self._prev_speed = st.speed_mps
+        self.speeds.append(st.speed_mps)
+        return _Ego(st, s_e, accel, _corners(st), _all_corners(snap.others))
+
+    def end(self, snap: WorldSnapshot, ego: _Ego | None) -> _End | None:
+        """Goal, collision or timeout at this step; None: the episode goes on. Updates the
+        closest approach."""
+        t = snap.t_s
+        if ego is None:
+            return _End("goal", t)
+        if len(snap.others):
+            hit, self.min_dist = _contact(ego.state, ego.corners, snap.others,
+                                          ego.others_corners, self.min_dist)
+            if hit is not None:
+                return _End("collision", t, snap.others[hit].vehicle_id)
+        if ego.s_m + 0.5 * ego.state.length_m >= self.scenario.ego.goal_front_s_m - 1e-9:
+            return _End("goal", t)
+        if t >= self.config.sim.timeout_s - 1e-9:
+            return _End("timeout", t)
+        return None
+
+    def sense(self, snap: WorldSnapshot, ego: _Ego) -> Observation:
+        """What the planner receives at this step: what the ego's sensor sees (SPEC §4), and the
+        truth for planners that use the oracle."""
+        st, config = ego.state, self.config
+        vis = compute_visibility((st.x_m, st.y_m), self.rm.occluder_segments,
+                                 ego.others_corners, config.sensor.range_m, config.sensor.n_bins)
+        observed = tuple(VehicleObs(o.vehicle_id, o.x_m, o.y_m, o.heading_rad, o.speed_mps,
+                                    o.lane_id, o.lane_pos_m, o.length_m, o.width_m)
+                         for o, seen in zip(snap.others, vis.observed, strict=True) if seen)
+        self.observed_ever.update(o.vehicle_id for o in observed)
+        truth = (scenario_truth(self.scenario, config, snap, self.others_mv)
+                 if self.uses_oracle else None)
+        return Observation(t_s=snap.t_s, step_s=config.sim.step_s,
+                           ego=_ego_obs(st, ego.s_m, ego.accel_mps2), route=self.route,
+                           roadmap=self.rm, visibility=vis, observed=observed, truth=truth,
+                           goal_front_s_m=self.scenario.ego.goal_front_s_m)
+
+
+def _speed_command(ego: VehicleState, cmd: Command, config: Config) -> float:
+    """The controller: the planner's acceleration as the next speed, v + a·dt, in [0, v_max]."""
+    return min(max(ego.speed_mps + cmd.accel_mps2 * config.sim.step_s, 0.0),
+               config.ego.speed_max_mps)
+
+
+def _result_row(columns: dict[str, Any], loop: _Loop, end: _End, timings_ms: list[float],
+                dt: float) -> dict[str, Any]:
+    """The row of a finished episode: ``columns`` (:func:`~.rows.base_row`), its outcome and
+    the metrics of SPEC §8 from the ego's speeds (one per step, ``dt`` s apart)."""
+    sp = np.array(loop.speeds)
     acc = np.diff(sp) / dt if len(sp) > 1 else np.zeros(0)
     jerk = np.diff(acc) / dt if len(acc) > 1 else np.zeros(0)
     braking = acc < -ABRUPT_BRAKE_MPS2 - 1e-9
     onsets = int(np.sum(braking[1:] & ~braking[:-1]) + (braking[0] if len(braking) else 0))
-    tm = np.array(planner.timings_ms) if planner.timings_ms else np.zeros(1)
+    tm = np.array(timings_ms) if timings_ms else np.zeros(1)
+    other = end.collision_other
     row = {c: "" for c in RESULT_COLUMNS}
-    row.update(base_row(scenario, planner_name, rm, config))
+    row.update(columns)
     row.update(
-        outcome=outcome,
-        time_to_goal_s=_r(t_goal) if t_goal is not None else "",
-        sim_time_s=_r(t),
+        outcome=end.outcome,
+        time_to_goal_s=_r(end.t_s) if end.outcome == "goal" else "",
+        sim_time_s=_r(end.t_s),
         terminal_speed_mps=_r(sp[-1]) if len(sp) else "",
         max_decel_mps2=_r(max(0.0, -float(acc.min())) if len(acc) else 0.0),
         abrupt_brakes=onsets,
         max_jerk_mps3=_r(float(np.abs(jerk).max()) if len(jerk) else 0.0),
-        min_distance_m=_r(min_dist) if math.isfinite(min_dist) else "",
-        collision_other=coll_other,
-        collision_other_observed=(str(coll_other in observed_ever).lower() if coll_other else ""),
-        collision_time_s=_r(coll_t) if coll_t is not None else "",
-        steps=len(planner.timings_ms),  # planning steps = trace rows
+        min_distance_m=_r(loop.min_dist) if math.isfinite(loop.min_dist) else "",
+        collision_other=other,
+        collision_other_observed=(str(other in loop.observed_ever).lower() if other else ""),
+        collision_time_s=_r(end.t_s) if end.outcome == "collision" else "",
+        steps=len(timings_ms),  # planning steps = trace rows
         planner_mean_ms=round(float(tm.mean()), 4),
         planner_p95_ms=round(float(np.percentile(tm, 95)), 4),
-        wall_time_s=round(time.perf_counter() - wall0, 4),
     )
-    return EpisodeResult(row, steps)
+    return row
 
 
 def _r(x: float) -> float:
