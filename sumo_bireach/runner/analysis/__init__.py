@@ -1,1 +1,1 @@
-"""What the result rows say: summary.csv and table.md, their statistics, collision kinds."""
+"""What the rows say: summary.csv, table.md, statistics, figures, collision kinds; ``report``."""
