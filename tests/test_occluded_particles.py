@@ -27,7 +27,7 @@ from sumo_bireach.planners.shared.conflicts import GRID_M
 from sumo_bireach.planners.shared.desired import desired_accel
 from sumo_bireach.planners.shared.lane_visibility import PathVisibility, path_visibility
 from sumo_bireach.planners.shared.overlap import overlap_tables
-from sumo_bireach.runner.episode import run_episode
+from sumo_bireach.runner.episode.loop import run_episode
 from sumo_bireach.scenario import EgoSpec, OtherSpec, Scenario, timed_other
 
 SYNTHETIC = Path(__file__).resolve().parents[1] / "networks" / "synthetic"

@@ -6,30 +6,28 @@ from __future__ import annotations
 import csv
 import gzip
 import io
-from argparse import Namespace
 from pathlib import Path
 
 import pytest
 
 from sumo_bireach.errors import InputError
-from sumo_bireach.runner.episode import RESULT_COLUMNS
-from sumo_bireach.runner.progress import Progress, format_duration
-from sumo_bireach.runner.report import (
-    planner_order,
-    report_command,
-    summarize,
-    table_markdown,
-    write_reports,
-)
-from sumo_bireach.runner.results import (
+from sumo_bireach.records import (
     HEADER,
-    RunsJournal,
-    finalize_runs,
+    RESULT_COLUMNS,
     format_row,
     is_timing_column,
     read_rows,
     read_runs,
 )
+from sumo_bireach.runner.analysis.command import report_command
+from sumo_bireach.runner.analysis.report import (
+    planner_order,
+    summarize,
+    table_markdown,
+    write_reports,
+)
+from sumo_bireach.runner.sweep.journal import RunsJournal, finalize_runs
+from sumo_bireach.runner.sweep.progress import Progress, format_duration
 
 pytestmark = pytest.mark.unit
 
@@ -62,7 +60,7 @@ def _write_runs(path: Path, rows: list[dict]) -> None:
     path.write_text(HEADER + "".join(format_row(r) for r in rows))
 
 
-# --- results.py ---------------------------------------------------------------------------------
+# --- records.py, journal.py ---------------------------------------------------------------------
 
 
 def test_format_row_keeps_one_row_per_line_and_round_trips():
@@ -212,8 +210,7 @@ def test_report_command_rebuilds_files_and_draws(tmp_path, capsys):
     res.mkdir()
     _write_runs(res / "runs.csv", rows)
     write_reports(read_rows(res / "runs.csv"), tmp_path / "expected")
-    assert report_command(Namespace(results=res, out=None, compare=["naive,bireach"],
-                                    json=False), None) == 0
+    assert report_command(res, out=None, compare_pairs=["naive,bireach"], as_json=False) == 0
     for name in ("summary.csv", "table.md"):
         assert (res / name).read_bytes() == (tmp_path / "expected" / name).read_bytes()
     for png in ("collision_rate_by_intersection.png", "terminal_speed.png", "outcomes.png"):
@@ -224,11 +221,10 @@ def test_report_command_rebuilds_files_and_draws(tmp_path, capsys):
     gz = tmp_path / "gz"
     gz.mkdir()
     (gz / "runs.csv.gz").write_bytes(gzip.compress((res / "runs.csv").read_bytes(), mtime=0))
-    assert report_command(Namespace(results=gz, out=None, compare=[], json=False), None) == 0
+    assert report_command(gz, out=None, compare_pairs=[], as_json=False) == 0
     assert (gz / "table.md").read_bytes() == (res / "table.md").read_bytes()
     with pytest.raises(InputError, match="not in the runs"):
-        report_command(Namespace(results=res, out=None, compare=["naive,oracle"], json=False),
-                       None)
+        report_command(res, out=None, compare_pairs=["naive,oracle"], as_json=False)
 
 
 # --- progress.py --------------------------------------------------------------------------------
@@ -249,7 +245,7 @@ def test_progress_lines_without_a_terminal():
 
 
 def test_a_results_folder_takes_one_sweep_at_a_time(tmp_path):
-    from sumo_bireach.runner.sweep import lock_results
+    from sumo_bireach.runner.sweep.sweep import lock_results
 
     lock = lock_results(tmp_path)
     with pytest.raises(InputError, match="another sweep"):

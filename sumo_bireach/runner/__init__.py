@@ -1,1 +1,1 @@
-"""Episode loop, metrics, sweeps and their reports."""
+"""Running planners on scenarios, by job: episode, sweep, analysis, bench, experiments."""

@@ -36,10 +36,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import Config
-from ..errors import InputError
-from .executors import LocalExecutor, usable_cores
-from .sweep import NetworkRef, check_planners, find_networks, run_sweep
+from ...config import Config
+from ...errors import InputError
+from ..sweep.executors import LocalExecutor, usable_cores
+from ..sweep.sweep import NetworkRef, check_planners, find_networks, run_sweep
 
 SCENARIOS = 10
 ROOT_SEED = 0
@@ -60,7 +60,7 @@ def bench_networks(tmp: Path, root: Path = Path("networks")) -> list[NetworkRef]
         others = [n for n in nets if n.name != "synthetic"][:2]
         if synth or others:
             return synth + others
-    from ..netbuild.synthetic import build_synthetic
+    from ...netbuild.synthetic import build_synthetic
 
     return find_networks([build_synthetic(tmp / "networks" / "synthetic")])
 
@@ -192,12 +192,13 @@ def _num(x, digits: int = 3) -> str:
     return "-" if x is None else f"{x:.{digits}f}"
 
 
-def bench_sweep_command(args, cfg: Config) -> int:
-    """``sumo-bireach bench sweep [--planners ...] [--rounds R] [--json]``."""
+def bench_sweep_command(config: Config, *, planners: list[str] | None = None,
+                        rounds: int = ROUNDS, as_json: bool = False) -> int:
+    """``sumo-bireach bench sweep [--planners ...] [--rounds R] [--json]``: :func:`run_bench`'s
+    records, printed as a table (with the load average before it) or JSON."""
     load = _load_average()
-    records, nets = run_bench(cfg, getattr(args, "planners", None),
-                              rounds=int(getattr(args, "rounds", ROUNDS)))
-    if getattr(args, "json", False):
+    records, nets = run_bench(config, planners, rounds=int(rounds))
+    if as_json:
         print(json.dumps(records))
     else:
         print(format_bench(records, nets, load_before=load))

@@ -20,7 +20,7 @@ run in their steady state), the median CPU time per call (``median_cpu_ms``, the
 thread's, which a loaded machine inflates less) and the heavy/light ratio of the medians.
 Deterministic planners report particles = 0 once.
 ``bench feasibility`` times the exact oracle's search per scenario
-(:func:`run_bench_feasibility`); ``bench sweep`` lives in :mod:`.bench_sweep`.
+(:func:`run_bench_feasibility`); ``bench sweep`` lives in :mod:`.sweep`.
 """
 
 from __future__ import annotations
@@ -33,17 +33,17 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import Config, Occluders, WorldConfig
-from ..errors import BireachError
-from ..network import Movement, RoadMap, load_roadmap
-from ..planners.base import Observation
-from ..planners.registry import available, planner_class
-from ..planners.shared.conflicts import zones_for_route
-from ..planners.shared.lane_visibility import path_visibility
+from ...config import Config, Occluders, WorldConfig
+from ...errors import BireachError
+from ...network import Movement, RoadMap, load_roadmap
+from ...planners.base import Observation
+from ...planners.registry import available, planner_class
+from ...planners.shared.conflicts import zones_for_route
+from ...planners.shared.lane_visibility import path_visibility
 
 LIGHT_RANGE_M = 1000.0  # the light case sees the whole map: no lane is hidden or out of range
-from ..scenario import EgoSpec, Scenario
-from .episode import run_episode
+from ...scenario import EgoSpec, Scenario
+from ..episode.loop import run_episode
 
 NETWORKS_ROOT = Path("networks")
 WARMUP_CALLS = 10
@@ -119,7 +119,7 @@ def bench_cases(cfg: Config, root: Path | None = None) -> list[BenchCase]:
     root = NETWORKS_ROOT if root is None else Path(root)
     synthetic = root / "synthetic"
     if not (synthetic / "meta.json").is_file():
-        from ..netbuild.synthetic import build_synthetic
+        from ...netbuild.synthetic import build_synthetic
 
         tmp = tempfile.mkdtemp(prefix="sumo-bireach-bench-")
         synthetic = build_synthetic(Path(tmp) / "synthetic")  # no networks/ here: a fresh one
@@ -201,23 +201,24 @@ def format_bench(records: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def bench_command(args, cfg: Config) -> int:
-    """Entry point of ``sumo-bireach bench planners`` and ``bench sweep``."""
-    if args.bench_command == "sweep":
-        from .bench_sweep import bench_sweep_command
-
-        return bench_sweep_command(args, cfg)
-    if args.bench_command == "feasibility":
-        rec = run_bench_feasibility(cfg, int(args.scenarios))
-        print(json.dumps(rec) if args.json else format_bench_feasibility(rec))
-        return 0
-    records = run_bench(cfg, args.planners, list(args.particles), int(args.calls))
-    if args.json:
+def bench_planners_command(config: Config, *, planners: list[str] | None,
+                           particles: list[int], calls: int, as_json: bool = False) -> int:
+    """``sumo-bireach bench planners``: :func:`run_bench`'s records, printed as a table (or
+    JSON) with the networks of its cases."""
+    records = run_bench(config, planners, list(particles), int(calls))
+    if as_json:
         print(json.dumps(records))
     else:
         print(format_bench(records))
         nets = sorted({(r["case"], r["network"]) for r in records})
         print("cases: " + "; ".join(f"{c} = {n}" for c, n in nets))
+    return 0
+
+
+def bench_feasibility_command(config: Config, *, scenarios: int, as_json: bool = False) -> int:
+    """``sumo-bireach bench feasibility``: :func:`run_bench_feasibility`'s record, printed."""
+    rec = run_bench_feasibility(config, int(scenarios))
+    print(json.dumps(rec) if as_json else format_bench_feasibility(rec))
     return 0
 
 
@@ -229,9 +230,9 @@ def run_bench_feasibility(cfg: Config, scenarios: int, root: Path | None = None)
     ``scenarios`` scenarios of root seed 0: per-scenario wall time (ms), and beside it, as the
     baseline measured in the same run, one SUMO simulation of the same scenario driven by
     ``naive`` (the cost of simulating it once)."""
-    from ..scenario import generate_scenario
-    from .feasibility import scenario_plan
-    from .sweep import find_networks
+    from ...scenario import generate_scenario
+    from ..episode.feasibility import scenario_plan
+    from ..sweep.sweep import find_networks
 
     if scenarios < 1:
         raise BireachError("bench feasibility: --scenarios must be at least 1")

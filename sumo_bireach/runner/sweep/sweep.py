@@ -2,8 +2,9 @@
 
 The work is every (network, scenario index, planner) of the request; every planner faces the same
 scenarios because a scenario is a function of (network name, root seed, index) only. Results go
-to ``DIR/runs.csv`` (a crash-safe journal while running, sorted when done: see ``results.py``),
-``summary.csv`` and ``table.md`` (``report.py``) and the resolved ``config.toml``.
+to ``DIR/runs.csv`` (a crash-safe journal while running, sorted when done: see ``journal.py``),
+``summary.csv`` and ``table.md`` (:mod:`~sumo_bireach.runner.analysis.report`) and the
+resolved ``config.toml``.
 
 Resuming: rerunning a command skips every run already in runs.csv, except ``error`` rows, which
 run again (the new row replaces the old one). A results folder belongs to
@@ -16,7 +17,6 @@ new ``--out``. Networks, scenarios and planners may change freely: more of them 
 
 from __future__ import annotations
 
-import json
 import shutil
 import sys
 import time
@@ -25,10 +25,14 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from ..config import Config, config_from_dict, tomllib
-from ..errors import InputError
-from .executors import FEASIBILITY, Task, make_executor, resolve_planner, usable_cores
-from .feasibility import (
+from ...config import Config, config_from_dict, tomllib
+from ...errors import InputError
+from ...network import read_meta
+from ...outputs import atomic_write_text, check_output_dir
+from ...records import RUNS_CSV, format_row, read_runs, row_key
+from ..analysis.figures import REPORT_FIGURES
+from ..analysis.report import SUMMARY_CSV, TABLE_MD, write_reports
+from ..episode.feasibility import (
     FEASIBILITY_CSV,
     FEASIBILITY_HEADER,
     applies,
@@ -37,24 +41,14 @@ from .feasibility import (
     format_feasibility,
     read_feasibility,
 )
+from .executors import FeasibilityTask, RunTask, make_executor, resolve_planner, usable_cores
+from .journal import RunsJournal, finalize_runs
 from .progress import Progress, format_duration
-from .report import write_reports
-from .results import (
-    RUNS_CSV,
-    RunsJournal,
-    atomic_write_text,
-    finalize_runs,
-    format_row,
-    read_runs,
-    row_key,
-)
 
 CONFIG_TOML = "config.toml"
 PREVIOUS = "previous"
 LOCK_FILE = ".sweep.lock"
-_OWN_FILES = (RUNS_CSV, FEASIBILITY_CSV, "summary.csv", "table.md", CONFIG_TOML,
-              "collision_rate_by_intersection.png", "collision_vs_goal.png", "terminal_speed.png",
-              "outcomes.png")
+_OWN_FILES = (RUNS_CSV, FEASIBILITY_CSV, SUMMARY_CSV, TABLE_MD, CONFIG_TOML, *REPORT_FIGURES)
 
 
 @dataclass(frozen=True)
@@ -63,6 +57,37 @@ class NetworkRef:
 
     name: str
     path: Path
+
+
+@dataclass(frozen=True)
+class SweepRequest:
+    """A checked sweep request (see :func:`run_sweep`): every (network, scenario index below
+    ``scenarios``, planner) of root seed ``root_seed`` under ``config``, into ``out``, on the
+    executor that ``executor_kind``/``jobs``/``ray_address``/``task_timeout_s`` describe."""
+
+    networks: tuple[NetworkRef, ...]
+    planners: tuple[str, ...]
+    scenarios: int
+    root_seed: int
+    out: Path
+    config: Config
+    executor_kind: str = "local"
+    jobs: int | None = None
+    ray_address: str | None = None
+    force: bool = False  # start over when ``out`` holds another sweep's results
+    progress: bool = True  # draw progress bars on stderr
+    task_timeout_s: float | None = None
+
+    def tasks(self) -> list[RunTask]:
+        """Every run of the request, by network, scenario index, then planner."""
+        return [RunTask(network=n.name, network_path=str(n.path), index=i,
+                        root_seed=self.root_seed, planner=p)
+                for n in self.networks for i in range(self.scenarios) for p in self.planners]
+
+    def new_executor(self):
+        """The executor this request describes (the caller closes it)."""
+        return make_executor(self.executor_kind, self.config, self.jobs, self.ray_address,
+                             self.task_timeout_s)
 
 
 @dataclass
@@ -84,8 +109,6 @@ class SweepResult:
 
 
 def _network_name(folder: Path) -> str:
-    from ..network import read_meta
-
     return str(read_meta(folder).get("name") or folder.name)
 
 
@@ -123,7 +146,7 @@ def find_networks(paths: Sequence[str | Path]) -> list[NetworkRef]:
 
 def default_planners() -> list[str]:
     """Every implemented planner except the oracle reference."""
-    from ..planners.registry import available
+    from ...planners.registry import available
 
     return [p for p in available() if p != "oracle"]
 
@@ -215,8 +238,8 @@ def prepare_results(out: Path, config: Config, root_seed: int, force: bool) -> s
     Raises:
         InputError: ``out`` holds results of another config / seed / version (and not ``force``).
     """
-    from .. import __version__
-    from ..sumo_tools import sumo_version
+    from ... import __version__
+    from ...sumo_tools import sumo_version
 
     out.mkdir(parents=True, exist_ok=True)
     runs = out / RUNS_CSV
@@ -266,22 +289,23 @@ def run_sweep(networks: Sequence[NetworkRef], planners: Sequence[str], scenarios
     planners = check_planners(planners)
     check_oracle(planners, config)
     out = Path(out)
-    from ..outputs import check_output_dir
-
     check_output_dir(out, "--out")
+    request = SweepRequest(tuple(networks), tuple(planners), scenarios, root_seed, out, config,
+                           executor_kind=executor_kind, jobs=jobs, ray_address=ray_address,
+                           force=force, progress=progress, task_timeout_s=task_timeout_s)
     lock = lock_results(out)
     try:
-        return _sweep(networks, planners, scenarios, root_seed, out, config, executor,
-                      executor_kind, jobs, ray_address, force, progress, task_timeout_s)
+        return _sweep(request, executor)
     finally:
         lock.close()
 
 
-def _sweep(networks, planners, scenarios, root_seed, out, config, executor, executor_kind, jobs,
-           ray_address, force, progress, task_timeout_s) -> SweepResult:
-    done = prepare_results(out, config, root_seed, force)
-    wanted = [Task(n.name, str(n.path), i, p, root_seed)
-              for n in networks for i in range(scenarios) for p in planners]
+def _sweep(request: SweepRequest, executor) -> SweepResult:
+    """Run the missing runs of ``request`` (on ``executor``, or on one of the request's own) and
+    write the results folder."""
+    out, config, progress = request.out, request.config, request.progress
+    done = prepare_results(out, config, request.root_seed, request.force)
+    wanted = request.tasks()
     todo = [t for t in wanted if t.key not in done]
     resumed = len(wanted) - len(todo)
     cpu: dict[str, float] = defaultdict(float)
@@ -290,7 +314,7 @@ def _sweep(networks, planners, scenarios, root_seed, out, config, executor, exec
     t0 = time.monotonic()
     owned = executor is None and bool(todo)
     if owned:
-        executor = make_executor(executor_kind, config, jobs, ray_address, task_timeout_s)
+        executor = request.new_executor()
     bar = None
     try:
         if todo:
@@ -331,7 +355,7 @@ def _sweep(networks, planners, scenarios, root_seed, out, config, executor, exec
                        error_rows=errors, cpu_s=dict(cpu), sims=dict(sims))
 
 
-def _feasibility_phase(out: Path, todo: list[Task], executor, progress: bool,
+def _feasibility_phase(out: Path, todo: list[RunTask], executor, progress: bool,
                        config: Config) -> dict[tuple[str, int], str]:
     """Make sure every scenario of ``todo`` has its feasibility verdict in feasibility.csv (one
     search per scenario, in parallel; rows that failed are tried again); returns the verdicts
@@ -341,7 +365,7 @@ def _feasibility_phase(out: Path, todo: list[Task], executor, progress: bool,
     path = out / FEASIBILITY_CSV
     known = read_feasibility(path)
     scen = {(t.network, t.index): t for t in todo}
-    need = [Task(t.network, t.network_path, t.index, FEASIBILITY, t.root_seed)
+    need = [FeasibilityTask(t.network, t.network_path, t.index, t.root_seed)
             for k, t in sorted(scen.items()) if k not in known or known[k]["error"]]
     if need:
         bar = Progress(len(need), enabled=progress, label="feasibility")
@@ -377,17 +401,21 @@ def format_result(res: SweepResult, jobs_text: str) -> str:
     return "\n".join(lines)
 
 
-def sweep_command(args, cfg: Config) -> int:
-    """``sumo-bireach sweep PATH...``; see the module docstring for resume rules."""
-    networks = find_networks(args.paths)
-    jobs = args.jobs
-    if args.executor == "local" and jobs is None:
+def sweep_command(paths: Sequence[str | Path], config: Config, *,
+                  planners: Sequence[str] | None, scenarios: int, root_seed: int, out: Path,
+                  executor_kind: str = "local", jobs: int | None = None,
+                  ray_address: str | None = None, force: bool = False, progress: bool = True,
+                  task_timeout_s: float | None = None) -> int:
+    """``sumo-bireach sweep PATH...``: :func:`run_sweep` over the networks found in ``paths``
+    (see :func:`find_networks`), then its summary printed; see the module docstring for the
+    resume rules. ``jobs`` defaults to the usable cores with the local executor."""
+    networks = find_networks(paths)
+    if executor_kind == "local" and jobs is None:
         jobs = usable_cores()
-    res = run_sweep(networks, args.planners, args.scenarios, args.seed, args.out, cfg,
-                    executor_kind=args.executor, jobs=jobs, ray_address=args.ray_address,
-                    force=args.force, progress=not args.no_progress,
-                    task_timeout_s=args.task_timeout or None)
-    where = (f"{jobs} job{'s' if jobs != 1 else ''}, local" if args.executor == "local"
-             else f"ray{' at ' + args.ray_address if args.ray_address else ''}")
+    res = run_sweep(networks, planners, scenarios, root_seed, out, config,
+                    executor_kind=executor_kind, jobs=jobs, ray_address=ray_address,
+                    force=force, progress=progress, task_timeout_s=task_timeout_s)
+    where = (f"{jobs} job{'s' if jobs != 1 else ''}, local" if executor_kind == "local"
+             else f"ray{' at ' + ray_address if ray_address else ''}")
     print(format_result(res, where))
     return 0

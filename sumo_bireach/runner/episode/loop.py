@@ -1,0 +1,324 @@
+"""One episode: scenario -> SUMO -> (sense, plan, command) every step -> one result row.
+
+The loop owns the controller: it turns the planner's acceleration into a speed command
+v + a·dt, detects ego collisions by footprint overlap, and ends on goal, collision or timeout.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import shapely
+
+from ...config import Config
+from ...errors import BireachError
+from ...geometry.footprint import overlap_matrix, rectangle_corners
+from ...geometry.visibility import Visibility, compute_visibility
+from ...network import RoadMap
+from ...planners.base import Command, EgoObs, Observation, TrueVehicle, VehicleObs
+from ...planners.registry import planner_class, planner_source
+from ...records import RESULT_COLUMNS
+from ...scenario import Scenario, validate_scenario
+from ...sim.session import SumoSession, VehicleState, WorldSnapshot
+from .rows import base_row, error_row
+
+ABRUPT_BRAKE_MPS2 = 3.0
+
+
+@dataclass
+class StepRecord:
+    """What happened at one step, for traces and plots."""
+
+    t_s: float
+    snapshot: WorldSnapshot
+    ego: EgoObs
+    visibility: Visibility
+    observed_ids: tuple[str, ...]
+    command: Command
+    command_speed_mps: float
+    planner_ms: float
+
+
+@dataclass
+class EpisodeResult:
+    """The result row plus, on request, every step."""
+
+    row: dict[str, Any]
+    steps: list[StepRecord] = field(default_factory=list)
+
+    def trace_rows(self) -> list[dict[str, Any]]:
+        out = []
+        for r in self.steps:
+            all_ids = [o.vehicle_id for o in r.snapshot.others]
+            out.append({
+                "t_s": round(r.t_s, 3), "ego_s_m": r.ego.s_m, "ego_x_m": r.ego.x_m,
+                "ego_y_m": r.ego.y_m, "speed_mps": r.ego.speed_mps, "accel_mps2": r.ego.accel_mps2,
+                "command_accel_mps2": r.command.accel_mps2,
+                "command_speed_mps": r.command_speed_mps, "risk": r.command.risk,
+                "observed": " ".join(r.observed_ids),
+                "hidden": " ".join(i for i in all_ids if i not in r.observed_ids),
+                "planner_ms": r.planner_ms,
+            })
+        return out
+
+
+def _ego_obs(st: VehicleState, s_m: float, accel: float) -> EgoObs:
+    return EgoObs(s_m=s_m, speed_mps=st.speed_mps, accel_mps2=accel, x_m=st.x_m, y_m=st.y_m,
+                  heading_rad=st.heading_rad, length_m=st.length_m, width_m=st.width_m)
+
+
+def _corners(st: VehicleState) -> np.ndarray:
+    return rectangle_corners(np.array([st.x_m, st.y_m]), st.heading_rad, st.length_m, st.width_m)
+
+
+def _all_corners(states: tuple[VehicleState, ...]) -> np.ndarray:
+    if not states:
+        return np.zeros((0, 4, 2))
+    arr = np.array([(s.x_m, s.y_m, s.heading_rad, s.length_m, s.width_m) for s in states])
+    return rectangle_corners(arr[:, :2], arr[:, 2], arr[:, 3], arr[:, 4])
+
+
+def _half_diag(st: VehicleState) -> float:
+    return 0.5 * math.hypot(st.length_m, st.width_m)
+
+
+def _contact(ego: VehicleState, ego_c: np.ndarray, others, oth_c: np.ndarray,
+             min_dist: float) -> tuple[int | None, float]:
+    """(index of an other whose footprint overlaps the ego's, or None; updated min distance).
+
+    Exact footprint tests run only for vehicles whose bounding circles could overlap or come
+    closer than the minimum distance so far; the rest cannot change either answer.
+    """
+    centre = np.array([[o.x_m, o.y_m] for o in others])
+    reach = np.array([_half_diag(o) for o in others]) + _half_diag(ego)
+    gap = np.hypot(centre[:, 0] - ego.x_m, centre[:, 1] - ego.y_m) - reach
+    near = np.flatnonzero(gap < min_dist)
+    if len(near) == 0:
+        return None, min_dist
+    dists = shapely.distance(shapely.polygons(ego_c), shapely.polygons(oth_c[near]))
+    min_dist = min(min_dist, float(np.min(dists)))
+    touching = near[gap[near] < 0.0]
+    if len(touching):
+        hits = overlap_matrix(ego_c, oth_c[touching])[0]
+        if hits.any():
+            return int(touching[int(np.argmax(hits))]), min_dist
+    return None, min_dist
+
+
+def _s_on(mv, st: VehicleState) -> float:
+    """Centre arc length of a vehicle on a movement: from its lane on the path, else projected."""
+    front = mv.s_of(st.lane_id, st.lane_pos_m)
+    if front is not None:
+        return front - 0.5 * st.length_m
+    s, _ = mv.path.project(np.array([st.x_m, st.y_m]))
+    return float(s)
+
+
+def scenario_truth(scenario: Scenario, config: Config, snap: WorldSnapshot | None = None,
+                   others_mv: dict | None = None) -> tuple[TrueVehicle, ...]:
+    """Every other vehicle of the scenario with its known future (for ``uses_oracle`` planners
+    and the feasibility search); ``s_m`` from the snapshot when one is given."""
+    now = {o.vehicle_id: o for o in snap.others} if snap is not None else {}
+    out = []
+    for o in scenario.others:
+        st = now.get(o.vehicle_id)
+        s_now = _s_on(others_mv[o.vehicle_id], st) if st is not None and others_mv else None
+        out.append(TrueVehicle(o.vehicle_id, o.movement_id, s_now, o.speed_mps,
+                               config.traffic.length_m, config.traffic.width_m, o.depart_s,
+                               o.depart_front_s_m))
+    return tuple(out)
+
+
+def run_episode(rm: RoadMap, scenario: Scenario, planner_name: str, config: Config,
+                record: bool = False,
+                planner_factory: Callable[..., Any] | None = None,
+                feasible: str = "", sumo_extra_args: tuple[str, ...] = ()) -> EpisodeResult:
+    """Simulate one scenario with one planner. Never raises for a failing run: the row says
+    ``error`` and keeps the message (the traceback's last line). ``feasible`` is the scenario's
+    verdict (see :mod:`~sumo_bireach.runner.episode.feasibility`), copied into the row;
+    ``sumo_extra_args`` go to SUMO's command line (e.g. an FCD output for an export)."""
+    wall0 = time.perf_counter()
+    try:
+        validate_scenario(scenario, rm)
+        cls = planner_factory or planner_class(planner_name)
+        result = _run(rm, scenario, planner_name, cls, config, record, wall0, sumo_extra_args)
+    except Exception as exc:  # one failing run must never kill a sweep
+        msg = str(exc) if isinstance(exc, BireachError) else \
+            f"{type(exc).__name__}: {exc} [{traceback.extract_tb(exc.__traceback__)[-1].name}]"
+        row = error_row(msg, base_row(scenario, planner_name, rm, config))
+        row["wall_time_s"] = round(time.perf_counter() - wall0, 4)
+        result = EpisodeResult(row)
+    result.row["feasible"] = feasible
+    if not result.row.get("planner_source"):
+        result.row["planner_source"] = planner_source(planner_factory, planner_name)
+    return result
+
+
+def _run(rm: RoadMap, scenario: Scenario, planner_name: str, cls, config: Config, record: bool,
+         wall0: float, sumo_extra_args: tuple[str, ...] = ()) -> EpisodeResult:
+    """The episode itself: every step, measure the ego, check the end, sense, plan and command;
+    then the row's metrics. Raises what SUMO or the planner raise."""
+    route = rm.movements[scenario.ego.movement_id]
+    loop = _Loop(rm, scenario, route, config, getattr(cls, "uses_oracle", False))
+    planner = cls(config, rm, route, scenario.component_rng(0))
+    with SumoSession(scenario, rm, config, sumo_extra_args) as sess:
+        snap = _insert_ego(sess)
+        while True:
+            ego = loop.measure(snap)
+            end = loop.end(snap, ego)
+            if end is not None:
+                break
+            obs = loop.sense(snap, ego)
+            cmd = planner.plan(obs)
+            v_cmd = _speed_command(ego.state, cmd, config)
+            sess.set_ego_speed(v_cmd)
+            if record:
+                loop.steps.append(StepRecord(obs.t_s, snap, obs.ego, obs.visibility,
+                                             tuple(o.vehicle_id for o in obs.observed), cmd,
+                                             v_cmd, planner.timings_ms[-1]))
+            snap = sess.step()
+    row = _result_row(base_row(scenario, planner_name, rm, config), loop, end,
+                      planner.timings_ms, config.sim.step_s)
+    row["wall_time_s"] = round(time.perf_counter() - wall0, 4)
+    return EpisodeResult(row, loop.steps)
+
+
+def _insert_ego(sess: SumoSession) -> WorldSnapshot:
+    """Step until SUMO has inserted the ego (it departs at t = 0 of the scenario)."""
+    snap = sess.step()
+    while snap.ego is None:
+        snap = sess.step()
+        if snap.t_s > 1.0:
+            raise BireachError("the ego vehicle was not inserted by SUMO")
+    return snap
+
+
+@dataclass(frozen=True)
+class _Ego:
+    """The ego at one step, as the loop measures it."""
+
+    state: VehicleState
+    s_m: float  # its centre's arc length along its route
+    accel_mps2: float  # from its last two speeds (0 at the first step)
+    corners: np.ndarray  # its footprint
+    others_corners: np.ndarray  # every other vehicle's footprint, in the snapshot's order
+
+
+@dataclass(frozen=True)
+class _End:
+    """How and when the episode ended."""
+
+    outcome: str  # goal, collision or timeout
+    t_s: float
+    collision_other: str = ""  # the vehicle the ego collided with
+
+
+class _Loop:
+    """What the loop keeps between steps: the ego's speeds so far, the vehicles it has observed,
+    its closest approach to another, and (on request) every step."""
+
+    def __init__(self, rm: RoadMap, scenario: Scenario, route, config: Config,
+                 uses_oracle: bool) -> None:
+        self.rm, self.scenario, self.route, self.config = rm, scenario, route, config
+        self.others_mv = {o.vehicle_id: rm.movements[o.movement_id] for o in scenario.others}
+        self.uses_oracle = uses_oracle
+        self.speeds: list[float] = []
+        self.observed_ever: set[str] = set()
+        self.min_dist = math.inf
+        self.steps: list[StepRecord] = []
+        self._prev_speed: float | None = None
+
+    def measure(self, snap: WorldSnapshot) -> _Ego | None:
+        """The ego in this snapshot; None once SUMO removed it at the end of its route (past
+        the goal)."""
+        st = snap.ego
+        if st is None:
+            return None
+        s_e = _s_on(self.route, st)
+        dt = self.config.sim.step_s
+        accel = 0.0 if self._prev_speed is None else (st.speed_mps - self._prev_speed) / dt
+        self._prev_speed = st.speed_mps
+        self.speeds.append(st.speed_mps)
+        return _Ego(st, s_e, accel, _corners(st), _all_corners(snap.others))
+
+    def end(self, snap: WorldSnapshot, ego: _Ego | None) -> _End | None:
+        """Goal, collision or timeout at this step; None: the episode goes on. Updates the
+        closest approach."""
+        t = snap.t_s
+        if ego is None:
+            return _End("goal", t)
+        if len(snap.others):
+            hit, self.min_dist = _contact(ego.state, ego.corners, snap.others,
+                                          ego.others_corners, self.min_dist)
+            if hit is not None:
+                return _End("collision", t, snap.others[hit].vehicle_id)
+        if ego.s_m + 0.5 * ego.state.length_m >= self.scenario.ego.goal_front_s_m - 1e-9:
+            return _End("goal", t)
+        if t >= self.config.sim.timeout_s - 1e-9:
+            return _End("timeout", t)
+        return None
+
+    def sense(self, snap: WorldSnapshot, ego: _Ego) -> Observation:
+        """What the planner receives at this step: what the ego's sensor sees (SPEC §4), and the
+        truth for planners that use the oracle."""
+        st, config = ego.state, self.config
+        vis = compute_visibility((st.x_m, st.y_m), self.rm.occluder_segments,
+                                 ego.others_corners, config.sensor.range_m, config.sensor.n_bins)
+        observed = tuple(VehicleObs(o.vehicle_id, o.x_m, o.y_m, o.heading_rad, o.speed_mps,
+                                    o.lane_id, o.lane_pos_m, o.length_m, o.width_m)
+                         for o, seen in zip(snap.others, vis.observed, strict=True) if seen)
+        self.observed_ever.update(o.vehicle_id for o in observed)
+        truth = (scenario_truth(self.scenario, config, snap, self.others_mv)
+                 if self.uses_oracle else None)
+        return Observation(t_s=snap.t_s, step_s=config.sim.step_s,
+                           ego=_ego_obs(st, ego.s_m, ego.accel_mps2), route=self.route,
+                           roadmap=self.rm, visibility=vis, observed=observed, truth=truth,
+                           goal_front_s_m=self.scenario.ego.goal_front_s_m)
+
+
+def _speed_command(ego: VehicleState, cmd: Command, config: Config) -> float:
+    """The controller: the planner's acceleration as the next speed, v + a·dt, in [0, v_max]."""
+    return min(max(ego.speed_mps + cmd.accel_mps2 * config.sim.step_s, 0.0),
+               config.ego.speed_max_mps)
+
+
+def _result_row(columns: dict[str, Any], loop: _Loop, end: _End, timings_ms: list[float],
+                dt: float) -> dict[str, Any]:
+    """The row of a finished episode: ``columns`` (:func:`~.rows.base_row`), its outcome and
+    the metrics of SPEC §8 from the ego's speeds (one per step, ``dt`` s apart)."""
+    sp = np.array(loop.speeds)
+    acc = np.diff(sp) / dt if len(sp) > 1 else np.zeros(0)
+    jerk = np.diff(acc) / dt if len(acc) > 1 else np.zeros(0)
+    braking = acc < -ABRUPT_BRAKE_MPS2 - 1e-9
+    onsets = int(np.sum(braking[1:] & ~braking[:-1]) + (braking[0] if len(braking) else 0))
+    tm = np.array(timings_ms) if timings_ms else np.zeros(1)
+    other = end.collision_other
+    row = {c: "" for c in RESULT_COLUMNS}
+    row.update(columns)
+    row.update(
+        outcome=end.outcome,
+        time_to_goal_s=_r(end.t_s) if end.outcome == "goal" else "",
+        sim_time_s=_r(end.t_s),
+        terminal_speed_mps=_r(sp[-1]) if len(sp) else "",
+        max_decel_mps2=_r(max(0.0, -float(acc.min())) if len(acc) else 0.0),
+        abrupt_brakes=onsets,
+        max_jerk_mps3=_r(float(np.abs(jerk).max()) if len(jerk) else 0.0),
+        min_distance_m=_r(loop.min_dist) if math.isfinite(loop.min_dist) else "",
+        collision_other=other,
+        collision_other_observed=(str(other in loop.observed_ever).lower() if other else ""),
+        collision_time_s=_r(end.t_s) if end.outcome == "collision" else "",
+        steps=len(timings_ms),  # planning steps = trace rows
+        planner_mean_ms=round(float(tm.mean()), 4),
+        planner_p95_ms=round(float(np.percentile(tm, 95)), 4),
+    )
+    return row
+
+
+def _r(x: float) -> float:
+    return round(float(x), 6)
