@@ -6,6 +6,12 @@ adds a ``.sumocfg`` that replays it with ``--device.fcd-replay.files``: the othe
 their scenario speeds on their routes, the ego along the planner's trajectory. SUMO inserts each
 replayed vehicle at its first recorded position; from the next step on every position and speed
 is the run's.
+
+The device gives a vehicle the next recorded point at every step, counted from its insertion, so
+a vehicle inserted one step late stays one step behind for the whole replay. SUMO's default
+insertion checks delay a vehicle that starts close behind (or, since the others do not interact,
+on top of) another on its lane; the run inserts without them (``insertionChecks="none"``), and
+so does the replay (``insertion-checks``).
 """
 
 from __future__ import annotations
@@ -70,6 +76,7 @@ def export_sumo(scenario: Scenario, rm: RoadMap, config: Config, out_dir: Path,
         f'  <random_number>\n    <seed value="{scenario.sumo_seed}"/>\n  </random_number>\n'
         '  <processing>\n    <step-method.ballistic value="true"/>\n'
         '    <collision.action value="none"/>\n    <time-to-teleport value="-1"/>\n'
+        '    <insertion-checks value="none"/>\n'
         '  </processing>\n'
         '  <fcd_replay_device>\n'
         f'    <device.fcd-replay.files value="{FCD_FILE}"/>\n'
