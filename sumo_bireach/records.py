@@ -36,7 +36,7 @@ RESULT_COLUMNS = (
 
 TRACE_COLUMNS = ("t_s", "ego_s_m", "ego_x_m", "ego_y_m", "speed_mps", "accel_mps2",
                  "command_accel_mps2", "command_speed_mps", "risk", "observed", "hidden",
-                 "planner_ms")
+                 "planner_output", "planner_ms")
 
 # The reimplemented baselines and the papers they come from (reports and figures say so).
 BASELINES = {"leading-edge": "Orzechowski et al. 2018",

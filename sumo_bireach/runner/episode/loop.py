@@ -2,11 +2,16 @@
 
 The loop owns the controller: it turns the planner's acceleration into a speed command
 v + a·dt, detects ego collisions by footprint overlap, and ends on goal, collision or timeout.
+It also keeps the planner apart from the tool: what a planner prints goes into the trace (and a
+failed run's error), never into the tool's output, and a planner's ``sys.exit`` ends its run as
+an error row, not the tool.
 """
 
 from __future__ import annotations
 
+import io
 import math
+import sys
 import time
 import traceback
 from collections.abc import Callable
@@ -29,6 +34,7 @@ from ...sim.session import SumoSession, VehicleState, WorldSnapshot
 from .rows import base_row, error_row
 
 ABRUPT_BRAKE_MPS2 = 3.0
+PLANNER_OUTPUT_NOTE_CHARS = 200  # a failed run's error ends with this much of the planner's output
 
 
 @dataclass
@@ -43,6 +49,9 @@ class StepRecord:
     command: Command
     command_speed_mps: float
     planner_ms: float
+    # what the planner wrote (stdout and stderr) during this step's call; the first step's
+    # also holds what it wrote in its __init__
+    planner_output: str = ""
 
 
 @dataclass
@@ -63,6 +72,7 @@ class EpisodeResult:
                 "command_speed_mps": r.command_speed_mps, "risk": r.command.risk,
                 "observed": " ".join(r.observed_ids),
                 "hidden": " ".join(i for i in all_ids if i not in r.observed_ids),
+                "planner_output": " ".join(r.planner_output.splitlines()),
                 "planner_ms": r.planner_ms,
             })
         return out
@@ -135,6 +145,46 @@ def scenario_truth(scenario: Scenario, config: Config, snap: WorldSnapshot | Non
     return tuple(out)
 
 
+class PlannerExit(BireachError):
+    """A planner called ``sys.exit`` (raised ``SystemExit``): its run fails, the tool goes on."""
+
+
+class _PlannerIO:
+    """The planner's side of the process: what it writes to stdout and stderr during its calls
+    goes into a buffer (the tool's output stays the tool's), and its ``SystemExit`` becomes a
+    :class:`PlannerExit`. ``KeyboardInterrupt`` passes: Ctrl-C still stops the tool."""
+
+    def __init__(self) -> None:
+        self._buf = io.StringIO()
+        self._tail = ""  # the last PLANNER_OUTPUT_NOTE_CHARS characters written so far
+
+    def call(self, what: str, fn: Callable[..., Any], *args: Any) -> Any:
+        """``fn(*args)`` with the planner's output captured; ``what`` names the call."""
+        out, err = sys.stdout, sys.stderr
+        sys.stdout = sys.stderr = self._buf
+        try:
+            return fn(*args)
+        except SystemExit as exc:
+            raise PlannerExit(f"the planner called sys.exit({exc.code!r}) in {what}") from None
+        finally:
+            sys.stdout, sys.stderr = out, err
+
+    def take(self) -> str:
+        """What the planner wrote since the last take."""
+        text = self._buf.getvalue()
+        if text:
+            self._buf.seek(0)
+            self._buf.truncate()
+            self._tail = (self._tail + text)[-PLANNER_OUTPUT_NOTE_CHARS:]
+        return text
+
+    def note(self) -> str:
+        """The end of the planner's output for a failed run's error ('' if it wrote nothing)."""
+        self.take()
+        tail = " ".join(self._tail.split())
+        return f"; the planner wrote: {tail}" if tail else ""
+
+
 def run_episode(rm: RoadMap, scenario: Scenario, planner_name: str, config: Config,
                 record: bool = False,
                 planner_factory: Callable[..., Any] | None = None,
@@ -142,16 +192,19 @@ def run_episode(rm: RoadMap, scenario: Scenario, planner_name: str, config: Conf
     """Simulate one scenario with one planner. Never raises for a failing run: the row says
     ``error`` and keeps the message (the traceback's last line). ``feasible`` is the scenario's
     verdict (see :mod:`~sumo_bireach.runner.episode.feasibility`), copied into the row;
-    ``sumo_extra_args`` go to SUMO's command line (e.g. an FCD output for an export)."""
+    ``sumo_extra_args`` go to SUMO's command line (e.g. an FCD output for an export).
+    What the planner prints is kept in the steps (``record``) and a failed run's error."""
     wall0 = time.perf_counter()
+    pio = _PlannerIO()
     try:
         validate_scenario(scenario, rm)
         cls = planner_factory or planner_class(planner_name)
-        result = _run(rm, scenario, planner_name, cls, config, record, wall0, sumo_extra_args)
+        result = _run(rm, scenario, planner_name, cls, config, record, wall0, sumo_extra_args,
+                      pio)
     except Exception as exc:  # one failing run must never kill a sweep
         msg = str(exc) if isinstance(exc, BireachError) else \
             f"{type(exc).__name__}: {exc} [{traceback.extract_tb(exc.__traceback__)[-1].name}]"
-        row = error_row(msg, base_row(scenario, planner_name, rm, config))
+        row = error_row(msg + pio.note(), base_row(scenario, planner_name, rm, config))
         row["wall_time_s"] = round(time.perf_counter() - wall0, 4)
         result = EpisodeResult(row)
     result.row["feasible"] = feasible
@@ -161,12 +214,13 @@ def run_episode(rm: RoadMap, scenario: Scenario, planner_name: str, config: Conf
 
 
 def _run(rm: RoadMap, scenario: Scenario, planner_name: str, cls, config: Config, record: bool,
-         wall0: float, sumo_extra_args: tuple[str, ...] = ()) -> EpisodeResult:
+         wall0: float, sumo_extra_args: tuple[str, ...], pio: _PlannerIO) -> EpisodeResult:
     """The episode itself: every step, measure the ego, check the end, sense, plan and command;
-    then the row's metrics. Raises what SUMO or the planner raise."""
+    then the row's metrics. The planner is called through ``pio``. Raises what SUMO or the
+    planner raise."""
     route = rm.movements[scenario.ego.movement_id]
     loop = _Loop(rm, scenario, route, config, getattr(cls, "uses_oracle", False))
-    planner = cls(config, rm, route, scenario.component_rng(0))
+    planner = pio.call("__init__", cls, config, rm, route, scenario.component_rng(0))
     with SumoSession(scenario, rm, config, sumo_extra_args) as sess:
         snap = _insert_ego(sess)
         while True:
@@ -175,13 +229,14 @@ def _run(rm: RoadMap, scenario: Scenario, planner_name: str, cls, config: Config
             if end is not None:
                 break
             obs = loop.sense(snap, ego)
-            cmd = planner.plan(obs)
+            cmd = pio.call("plan", planner.plan, obs)
+            printed = pio.take()
             v_cmd = _speed_command(ego.state, cmd, config)
             sess.set_ego_speed(v_cmd)
             if record:
                 loop.steps.append(StepRecord(obs.t_s, snap, obs.ego, obs.visibility,
                                              tuple(o.vehicle_id for o in obs.observed), cmd,
-                                             v_cmd, planner.timings_ms[-1]))
+                                             v_cmd, planner.timings_ms[-1], printed))
             snap = sess.step()
     row = _result_row(base_row(scenario, planner_name, rm, config), loop, end,
                       planner.timings_ms, config.sim.step_s)
