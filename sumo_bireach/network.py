@@ -219,9 +219,11 @@ def _read_net(net_path: Path):
 
 
 def read_buildings(path: Path) -> list[Polygon]:
-    """Building polygons from a polyconvert additional file (``<poly shape="x,y x,y ...">``)."""
+    """Building polygons from a polyconvert additional file (``<poly shape="x,y x,y ...">``);
+    an InputError when the file is missing (a file without polygons is no buildings)."""
     if not path.is_file():
-        return []
+        raise InputError(f"{path}: buildings file not found (world.occluders = \"osm\" reads "
+                         "the building footprints from it)")
     try:
         with gzip.open(path, "rb") if path.suffix == ".gz" else open(path, "rb") as fh:
             root = ET.parse(fh).getroot()

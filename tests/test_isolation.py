@@ -131,6 +131,10 @@ OSM = ("--set", "world.occluders=osm")
 # (id, the network's buildings file, the run's arguments, exit code, regex of the one stderr
 # line; None: nothing on stderr)
 CASES = [
+    ("osm occluders, buildings file missing", "missing", ("--planner", "naive", *OSM), 2,
+     r"^sumo-bireach: error: .*synthetic-missing/buildings\.poly\.xml\.gz: buildings file not "
+     r"found \(world\.occluders = \"osm\""),
+    ("osm occluders, buildings file empty", "empty", ("--planner", "naive", *OSM), 0, None),
     ("a planner printing to stdout and stderr", "keep",
      ("--planner", f"{MODULE}:Chatty"), 0, None),
     ("a planner calling sys.exit(3) in plan", "keep",
