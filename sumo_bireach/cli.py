@@ -9,6 +9,7 @@ from pathlib import Path
 
 from . import __version__
 from .errors import BireachError
+from .outputs import WriteError
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -303,8 +304,10 @@ def _cmd_bench(args, cfg) -> int:
 
 def _cmd_figures(args, cfg) -> int:
     if args.figures_command == "baseline1":
+        from .outputs import check_output_dir
         from .runner.experiments.baseline1 import baseline1_command
 
+        check_output_dir(args.out, "--out")
         return baseline1_command(args.out, cfg, seeds=args.seeds)
     raise BireachError(f"unknown figure {args.figures_command}")  # pragma: no cover
 
@@ -314,6 +317,9 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return _dispatch(args)
+    except WriteError as exc:  # the work had begun: what was finished is kept
+        print(f"sumo-bireach: error: {exc}", file=sys.stderr)
+        return 1
     except BireachError as exc:
         print(f"sumo-bireach: error: {exc}", file=sys.stderr)
         return 2
@@ -326,6 +332,10 @@ def main(argv: list[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 141
+    except OSError as exc:  # a file the checks could not foresee (a full disk): one line
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"sumo-bireach: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -4,9 +4,33 @@ nothing is left behind), and files written whole or not at all."""
 from __future__ import annotations
 
 import os
+import tempfile
 from pathlib import Path
 
-from .errors import InputError
+from .errors import BireachError, InputError
+
+
+class WriteError(BireachError):
+    """An output could not be written once the work had begun (a full disk, a folder gone):
+    what was finished is kept, and the command line exits 1, not 2 (the input was fine)."""
+
+
+def write_error(exc: OSError, path: str | Path, kept: str = "") -> WriteError:
+    """The one line of a failed write of ``path``: the system's reason and, when given, what
+    was ``kept``."""
+    reason = exc.strerror or type(exc).__name__
+    return WriteError(f"cannot write {path}: {reason}" + (f"; {kept}" if kept else ""))
+
+
+def _probe(folder: Path, what: str, path: Path) -> None:
+    """Create and remove a file in ``folder``: the one test of writability that root, read-only
+    mounts and /proc or /sys answer truthfully (``os.access`` says yes to root everywhere)."""
+    try:
+        fd, name = tempfile.mkstemp(prefix=".sumo-bireach-probe-", dir=folder)
+    except OSError as exc:
+        raise InputError(f"{what} {path}: cannot write in {folder} ({exc.strerror})") from None
+    os.close(fd)
+    os.unlink(name)
 
 
 def _writable_ancestor(path: Path, what: str) -> None:
@@ -18,6 +42,7 @@ def _writable_ancestor(path: Path, what: str) -> None:
         raise InputError(f"{what} {path}: {parent} is not a folder")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise InputError(f"{what} {path}: cannot write in {parent}")
+    _probe(parent, what, path)
 
 
 def check_output_file(path: str | Path | None, what: str) -> None:
@@ -42,6 +67,7 @@ def check_output_dir(path: str | Path | None, what: str) -> None:
     if p.is_dir():
         if not os.access(p, os.W_OK | os.X_OK):
             raise InputError(f"{what} {p}: cannot write in it")
+        _probe(p, what, p)
         return
     _writable_ancestor(p, what)
 
@@ -63,9 +89,12 @@ def atomic_write_text(path: Path, text: str) -> None:
     """Write a file so that readers see either the old or the new content, never a part."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    with open(tmp, "w", encoding="utf-8", newline="") as fh:
-        fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "w", encoding="utf-8", newline="") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)  # a failed write (a full disk) leaves no part behind
     _fsync_dir(path.parent)

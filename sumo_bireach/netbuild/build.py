@@ -26,6 +26,7 @@ from pathlib import Path
 
 from .. import __version__
 from ..errors import InputError, SumoError
+from ..outputs import check_output_dir
 from ..sumo_tools import sumo_version as _sumo_version
 from ..sumo_tools import tool_path
 from .crop import CropArm, NetInfo, edge_length_m, make_crop, read_net_info
@@ -189,6 +190,7 @@ def _is_network_folder(path: Path) -> bool:
 def _check_out_dir(out_dir: Path) -> None:
     if out_dir.exists() and not out_dir.is_dir():
         raise InputError(f"output {out_dir} exists and is not a folder")
+    check_output_dir(out_dir, "-o")  # a writable place (a read-only mount, /proc: refused)
     if not out_dir.exists():
         return
     foreign = sorted(

@@ -16,6 +16,7 @@ from pathlib import Path
 
 from .. import __version__
 from ..errors import InputError, SumoError
+from ..outputs import check_output_dir
 from ..sumo_tools import sumo_version, tool_path
 
 ARM_LENGTH_M = 100.0
@@ -67,6 +68,7 @@ def build_synthetic(out_dir: Path, force: bool = False, name: str = "synthetic",
     """Write ``net.net.xml.gz``, ``buildings.poly.xml.gz`` (empty unless ``buildings`` rings are
     given) and ``meta.json`` to out_dir."""
     out_dir = Path(out_dir)
+    check_output_dir(out_dir, "-o")
     if out_dir.exists() and any(out_dir.iterdir()) and not force:
         raise InputError(f"output folder {out_dir} exists and is not empty (use --force)")
     d = ARM_LENGTH_M + _JUNCTION_HALF_M

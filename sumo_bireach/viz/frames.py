@@ -140,11 +140,17 @@ def draw_frame(ax, rec, rm, scenario, route, half: float = VIEW_HALF_M,
 def key_frame_indices(steps, n_frames: int) -> list[int]:
     """The steps to draw: the first and the last, the step of highest risk (if any), the
     slowest step after the start, then steps as far as possible from those chosen, up to
-    ``n_frames`` in all (fewer when the run is shorter), in time order."""
+    ``n_frames`` in all (fewer when the run is shorter), in time order.
+
+    Raises:
+        ValueError: ``n_frames`` below 1 (no frame is not one frame).
+    """
+    if n_frames < 1:
+        raise ValueError(f"n_frames must be at least 1, got {n_frames}")
     n = len(steps)
     if n == 0:
         return []
-    want = min(max(1, n_frames), n)
+    want = min(n_frames, n)
     risk = np.array([r.command.risk for r in steps], dtype=float)
     speed = np.array([r.ego.speed_mps for r in steps], dtype=float)
     candidates = [0, n - 1]

@@ -89,7 +89,11 @@ class RunOutputs:
         return bool(self.trace or self.plot or self.explain)
 
     def check(self) -> None:
-        """Every output path, checked before anything runs."""
+        """Every output path and drawing option, checked before anything runs."""
+        if self.animate and not self.plot:
+            raise InputError("--animate: needs --plot DIR (the GIF is written beside the frames)")
+        if self.frames < 1:
+            raise InputError(f"--frames: must be at least 1, got {self.frames}")
         check_output_file(self.trace, "--trace")
         check_output_dir(self.plot, "--plot")
         check_output_dir(self.export_sumo, "--export-sumo")

@@ -1,0 +1,142 @@
+"""Issue "Hardening, round two": every output error is one clean line.
+
+A bad output path or option is one line on stderr and exit 2 before any work, leaving nothing
+behind (root writes almost anywhere, so the unwritable places are /proc and /sys, and files
+where folders are expected); `report` refuses rows it cannot count and never overwrites its
+input; a sweep that cannot write stops with one line and keeps its rows; a sweep whose runs
+errored exits 3; killed workers leave no temporary folders.
+"""
+
+from __future__ import annotations
+
+import csv
+import gzip
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from sumo_bireach.records import RESULT_COLUMNS, format_row
+
+ROOT = Path(__file__).resolve().parents[1]
+SYNTHETIC = ROOT / "networks" / "synthetic"
+TESTS_DIR = Path(__file__).resolve().parent
+COMMITTED_RUNS = ROOT / "docs" / "data" / "runs.csv.gz"
+
+
+def _cli(*args: str, env: dict | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "sumo_bireach.cli", *args], cwd=ROOT,
+                          capture_output=True, text=True, env=env, timeout=600)
+
+
+def _one_line(p: subprocess.CompletedProcess, code: int, pattern: str) -> None:
+    assert p.returncode == code, (p.returncode, p.stderr)
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("sumo-bireach: error: "), p.stderr
+    assert re.search(pattern, lines[0]), lines[0]
+    assert "Traceback" not in p.stderr
+
+
+def _tree(folder: Path) -> dict[str, bytes]:
+    """Every file and folder under ``folder`` with its bytes: what must not change."""
+    return {str(p.relative_to(folder)): (p.read_bytes() if p.is_file() else b"/")
+            for p in sorted(folder.rglob("*"))}
+
+
+# --- the table of bad outputs -------------------------------------------------------------------
+
+
+def _edit_cell(line: str, column: str, value: str) -> str:
+    """A runs.csv line with one cell replaced."""
+    cells = next(csv.reader([line]))
+    cells[RESULT_COLUMNS.index(column)] = value
+    return format_row(dict(zip(RESULT_COLUMNS, cells, strict=True)))
+
+
+@pytest.fixture()
+def places(tmp_path) -> Path:
+    """A folder with what the cases need: a small valid results folder (``res``), the same
+    rows with one bad cell each (``goal``: outcome GOAL on line 5; ``fast``: a terminal speed
+    that is not a number on line 3), a runs file named like the report's own output
+    (``named``), a plain file (``afile``) and a tiny OSM extract."""
+    lines = gzip.decompress(COMMITTED_RUNS.read_bytes()).decode().splitlines(keepends=True)
+    lines = lines[:41]  # the header and 40 rows
+    for name, lineno, column, value in (("res", None, None, None),
+                                        ("goal", 5, "outcome", "GOAL"),
+                                        ("fast", 3, "terminal_speed_mps", "fast")):
+        rows = list(lines)
+        if lineno:
+            rows[lineno - 1] = _edit_cell(rows[lineno - 1], column, value)
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "runs.csv").write_text("".join(rows))
+    (tmp_path / "named").mkdir()
+    (tmp_path / "named" / "summary.csv").write_text("".join(lines))
+    (tmp_path / "afile").write_text("keep me\n")
+    (tmp_path / "tiny.osm").write_text('<?xml version="1.0"?>\n<osm version="0.6"></osm>\n')
+    return tmp_path
+
+
+NET = str(SYNTHETIC)
+CASES = [
+    # run: a folder it cannot make, a file in a place it cannot write, drawing options
+    (["run", NET, "--planner", "naive", "--plot", "/proc/x"], 2,
+     r"--plot /proc/x: cannot write in /proc"),
+    (["run", NET, "--planner", "naive", "--plot", "/sys/x"], 2,
+     r"--plot /sys/x: cannot write in /sys"),
+    (["run", NET, "--planner", "naive", "--trace", "/proc/version"], 2,
+     r"--trace /proc/version: cannot write in /proc"),
+    (["run", NET, "--planner", "naive", "--export-sumo", "/sys/x"], 2,
+     r"--export-sumo /sys/x: cannot write in /sys"),
+    (["run", NET, "--planner", "naive", "--save-scenario", "/proc/x.toml"], 2,
+     r"--save-scenario /proc/x\.toml: cannot write in /proc"),
+    (["run", NET, "--planner", "naive", "--explain", "/proc/x/e.csv"], 2,
+     r"--explain /proc/x/e\.csv: cannot write in /proc"),
+    (["run", NET, "--planner", "naive", "--plot", "{tmp}/afile/frames"], 2,
+     r"--plot .*afile/frames: .*afile is not a folder"),
+    (["run", NET, "--planner", "naive", "--animate"], 2, r"--animate: needs --plot DIR"),
+    (["run", NET, "--planner", "naive", "--plot", "{tmp}/frames", "--frames", "0"], 2,
+     r"--frames: must be at least 1, got 0"),
+    (["run", NET, "--planner", "naive", "--plot", "{tmp}/frames", "--frames", "-2"], 2,
+     r"--frames: must be at least 1, got -2"),
+    # sweep
+    (["sweep", NET, "--scenarios", "1", "--planners", "naive", "--out", "/proc/x"], 2,
+     r"--out /proc/x: cannot write in /proc"),
+    (["sweep", NET, "--scenarios", "1", "--planners", "naive", "--out", "/sys/x/y"], 2,
+     r"--out /sys/x/y: cannot write in /sys"),
+    # networks
+    (["networks", "synthetic", "-o", "/proc/x"], 2, r"-o /proc/x: cannot write in /proc"),
+    (["networks", "synthetic", "-o", "{tmp}/afile"], 2, r"-o .*afile: is a file"),
+    (["networks", "synthetic", "-o", "{tmp}/afile/net"], 2, r"afile is not a folder"),
+    (["networks", "build", "{tmp}/tiny.osm", "-o", "/proc/x"], 2,
+     r"-o /proc/x: cannot write in /proc"),
+    (["networks", "build", "{tmp}/tiny.osm", "-o", "/sys/nets"], 2,
+     r"-o /sys/nets: cannot write in /sys"),
+    (["networks", "build", "{tmp}/tiny.osm", "-o", "{tmp}/afile/nets"], 2,
+     r"afile is not a folder"),
+    # figures
+    (["figures", "baseline1", "--out", "/proc/x"], 2, r"--out /proc/x: cannot write in /proc"),
+]
+
+
+@pytest.mark.sumo
+@pytest.mark.parametrize("argv, code, pattern", CASES,
+                         ids=[" ".join(c[0][:1] + c[0][2:]) for c in CASES])
+def test_a_bad_output_is_one_line_and_leaves_nothing_behind(places, argv, code, pattern):
+    before = _tree(places)
+    p = _cli(*(a.replace("{tmp}", str(places)) for a in argv))
+    _one_line(p, code, pattern)
+    assert "network " not in p.stdout  # no result row: nothing ran
+    assert _tree(places) == before
+
+
+# --- frames ---------------------------------------------------------------------------------------
+
+
+@pytest.mark.unit
+def test_no_key_frame_is_not_one_key_frame():
+    from sumo_bireach.viz.frames import key_frame_indices
+
+    with pytest.raises(ValueError, match="n_frames must be at least 1"):
+        key_frame_indices([object()] * 5, 0)
