@@ -105,6 +105,17 @@ CASES = [
      r"--out /proc/x: cannot write in /proc"),
     (["sweep", NET, "--scenarios", "1", "--planners", "naive", "--out", "/sys/x/y"], 2,
      r"--out /sys/x/y: cannot write in /sys"),
+    # report: bad places, its own input, values it cannot count
+    (["report", "{tmp}/res", "--out", "/proc/x"], 2, r"--out /proc/x: cannot write in /proc"),
+    (["report", "{tmp}/res", "--out", "{tmp}/res/runs.csv"], 2,
+     r"--out .*res/runs\.csv: is a file, expected a folder"),
+    (["report", "{tmp}/res", "--out", "{tmp}/afile/report"], 2, r"afile is not a folder"),
+    (["report", "{tmp}/named/summary.csv"], 2,
+     r"--out .*named: the report's summary\.csv would overwrite its input .*summary\.csv"),
+    (["report", "{tmp}/goal"], 2,
+     r"goal/runs\.csv:5: outcome 'GOAL' is not one of goal, collision, timeout, error"),
+    (["report", "{tmp}/fast", "--out", "{tmp}/fast-report"], 2,
+     r"fast/runs\.csv:3: terminal_speed_mps 'fast' is not a number"),
     # networks
     (["networks", "synthetic", "-o", "/proc/x"], 2, r"-o /proc/x: cannot write in /proc"),
     (["networks", "synthetic", "-o", "{tmp}/afile"], 2, r"-o .*afile: is a file"),
