@@ -213,6 +213,7 @@ def _add_config(sub: argparse._SubParsersAction) -> None:
     """`config`: print or write the resolved config."""
     c = sub.add_parser("config", help="print (or write) the resolved config")
     c.add_argument("-o", "--out", type=Path, default=None, help="write to this TOML file")
+    c.add_argument("--force", action="store_true", help="replace an existing -o file")
     _common(c)
 
 
@@ -220,19 +221,7 @@ def _dispatch(args) -> int:
     cmd = args.command
     cfg = _config(args)
     if cmd == "networks":
-        if args.networks_command == "synthetic":
-            from .netbuild.synthetic import build_synthetic
-
-            out = build_synthetic(args.out, force=args.force)
-            print(f"wrote {out}")
-            return 0
-        from .netbuild import build_networks
-
-        summary = build_networks(args.extracts, args.out, city=args.city,
-                                 arm_length_m=args.arm_length, limit=args.limit, force=args.force,
-                                 keep_edge=args.keep_edge)
-        print(summary.format())
-        return 0
+        return _cmd_networks(args)
     if cmd == "run":
         return _cmd_run(args, cfg)
     if cmd == "sweep":
@@ -244,16 +233,43 @@ def _dispatch(args) -> int:
     if cmd == "figures":
         return _cmd_figures(args, cfg)
     if cmd == "config":
-        if args.out:
-            from .outputs import check_output_file
-
-            check_output_file(args.out, "-o")
-            cfg.write(args.out)
-            print(f"wrote {args.out}")
-        else:
-            sys.stdout.write(cfg.to_toml())
-        return 0
+        return _cmd_config(args, cfg)
     raise BireachError(f"unknown command {cmd}")  # pragma: no cover
+
+
+def _cmd_networks(args) -> int:
+    """`networks synthetic` and `networks build`: the folders written, then what was built."""
+    if args.networks_command == "synthetic":
+        from .netbuild.synthetic import build_synthetic
+
+        out = build_synthetic(args.out, force=args.force)
+        print(f"wrote {out}")
+        return 0
+    from .netbuild import build_networks
+
+    summary = build_networks(args.extracts, args.out, city=args.city,
+                             arm_length_m=args.arm_length, limit=args.limit, force=args.force,
+                             keep_edge=args.keep_edge)
+    print(summary.format())
+    return 0
+
+
+def _cmd_config(args, cfg) -> int:
+    """`config`: the resolved config printed, or written whole to ``-o`` (an existing file only
+    with ``--force``)."""
+    if not args.out:
+        sys.stdout.write(cfg.to_toml())
+        return 0
+    from .errors import InputError
+    from .outputs import atomic_write_text, check_output_file
+
+    check_output_file(args.out, "-o")
+    if args.out.exists() and not args.force:
+        raise InputError(f"-o {args.out}: exists (use --force to replace it)")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(args.out, cfg.to_toml())
+    print(f"wrote {args.out}")
+    return 0
 
 
 # The handlers of the subcommands whose work lives in the runner: each reads the parsed arguments

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import pytest
 
+from sumo_bireach.cli import main as cli_main
 from sumo_bireach.records import RESULT_COLUMNS, format_row
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -126,6 +127,9 @@ CASES = [
      r"-o /sys/nets: cannot write in /sys"),
     (["networks", "build", "{tmp}/tiny.osm", "-o", "{tmp}/afile/nets"], 2,
      r"afile is not a folder"),
+    # config: never over an existing file without --force
+    (["config", "-o", "{tmp}/afile"], 2, r"-o .*afile: exists \(use --force to replace it\)"),
+    (["config", "-o", "/proc/x.toml"], 2, r"-o /proc/x\.toml: cannot write in /proc"),
     # figures
     (["figures", "baseline1", "--out", "/proc/x"], 2, r"--out /proc/x: cannot write in /proc"),
 ]
@@ -151,3 +155,19 @@ def test_no_key_frame_is_not_one_key_frame():
 
     with pytest.raises(ValueError, match="n_frames must be at least 1"):
         key_frame_indices([object()] * 5, 0)
+
+
+# --- config -o --force --------------------------------------------------------------------------
+
+
+@pytest.mark.unit
+def test_config_replaces_a_file_only_with_force(tmp_path, capsys):
+    target = tmp_path / "new" / "c.toml"
+    assert cli_main(["config", "-o", str(target)]) == 0  # its folder is made
+    text = target.read_text()
+    target.write_text("mine\n")
+    assert cli_main(["config", "-o", str(target)]) == 2
+    assert target.read_text() == "mine\n"
+    assert cli_main(["config", "-o", str(target), "--force"]) == 0
+    assert target.read_text() == text and text.startswith("[")
+    assert sorted(p.name for p in target.parent.iterdir()) == ["c.toml"]  # no temporary file
