@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import gzip
+import os
 import re
 import subprocess
 import sys
@@ -18,6 +19,7 @@ from pathlib import Path
 
 import pytest
 
+from sumo_bireach.api import Planner
 from sumo_bireach.cli import main as cli_main
 from sumo_bireach.records import RESULT_COLUMNS, format_row
 
@@ -44,6 +46,18 @@ def _tree(folder: Path) -> dict[str, bytes]:
     """Every file and folder under ``folder`` with its bytes: what must not change."""
     return {str(p.relative_to(folder)): (p.read_bytes() if p.is_file() else b"/")
             for p in sorted(folder.rglob("*"))}
+
+
+# --- test-only planners, imported by name ("<this module>:Class") in worker processes ---------
+
+
+class RaisePlanner(Planner):
+    """Raises on its first call."""
+
+    name = "raise"
+
+    def _plan(self, obs):
+        raise RuntimeError("planted failure")
 
 
 # --- the table of bad outputs -------------------------------------------------------------------
@@ -132,6 +146,9 @@ CASES = [
     (["config", "-o", "/proc/x.toml"], 2, r"-o /proc/x\.toml: cannot write in /proc"),
     # figures
     (["figures", "baseline1", "--out", "/proc/x"], 2, r"--out /proc/x: cannot write in /proc"),
+    # bench: the oracle reads hidden state, not the recorded observations
+    (["bench", "planners", "--planners", "naive,oracle"], 2,
+     r"--planners: oracle reads hidden vehicles"),
 ]
 
 
@@ -171,3 +188,22 @@ def test_config_replaces_a_file_only_with_force(tmp_path, capsys):
     assert cli_main(["config", "-o", str(target), "--force"]) == 0
     assert target.read_text() == text and text.startswith("[")
     assert sorted(p.name for p in target.parent.iterdir()) == ["c.toml"]  # no temporary file
+
+
+# --- bench planners with a planner that raises --------------------------------------------------
+
+
+@pytest.mark.sumo
+def test_bench_shows_a_raising_planner_in_its_row_and_exits_1(monkeypatch):
+    monkeypatch.syspath_prepend(str(TESTS_DIR))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(TESTS_DIR), *sys.path]))
+    p = _cli("bench", "planners", "--planners", f"naive,{__name__}:RaisePlanner", "--calls", "3",
+             env=env)
+    _one_line(p, 1, r"bench planners: test_hardening_outputs:RaisePlanner failed "
+                    r"\(0 particles, light\): RuntimeError: planted failure \(and 1 more cases\)")
+    table = p.stdout.splitlines()
+    naive = [ln for ln in table if ln.startswith("naive ")]
+    raising = [ln for ln in table if ln.startswith(f"{__name__}:RaisePlanner")]
+    assert len(naive) == 2 and all("error" not in ln for ln in naive)  # still timed
+    assert len(raising) == 2 and all(ln.endswith("error: RuntimeError: planted failure")
+                                     for ln in raising)

@@ -26,6 +26,7 @@ Deterministic planners report particles = 0 once.
 from __future__ import annotations
 
 import json
+import sys
 import tempfile
 import time
 from dataclasses import dataclass
@@ -160,7 +161,10 @@ def run_bench(cfg: Config, planners: list[str] | None, particles: list[int], cal
         raise BireachError("--planners: no planner given (a comma-separated list of names)")
     names = planners or [p for p in available() if not planner_class(p).uses_oracle]
     for p in names:
-        planner_class(p)  # unknown names fail before any simulation
+        if planner_class(p).uses_oracle:  # unknown names fail here too, before any simulation
+            raise BireachError(f"--planners: {p} reads hidden vehicles and the goal, not the "
+                               "observation; bench planners times planners on recorded "
+                               "observations only")
     if calls < 1:
         raise BireachError("bench planners: --calls must be at least 1")
     cases = bench_cases(cfg, root)
@@ -172,18 +176,27 @@ def run_bench(cfg: Config, planners: list[str] | None, particles: list[int], cal
             if name in PARTICLE_PLANNERS:
                 section, key = PARTICLE_PLANNERS[name]
                 pcfg = cfg.merged({section: {key: int(n)}})
-            rows = []
-            for case in cases:
-                t = time_planner(name, pcfg, case, calls)
-                rows.append({"planner": name, "particles": int(n), "case": case.name,
-                             "network": case.network, "occluded_m": case.occluded_m,
-                             "hidden_in_range_m": case.hidden_in_range_m,
-                             **{k: round(v, 4) for k, v in t.items()}})
-            ratio = rows[-1]["median_ms"] / rows[0]["median_ms"] if rows[0]["median_ms"] else None
+            rows = [{"planner": name, "particles": int(n), "case": case.name,
+                     "network": case.network, "occluded_m": case.occluded_m,
+                     "hidden_in_range_m": case.hidden_in_range_m,
+                     **_timed_or_error(name, pcfg, case, calls)} for case in cases]
+            medians = [r.get("median_ms") for r in rows]
+            ratio = medians[-1] / medians[0] if medians[0] and medians[-1] is not None else None
             for r in rows:
                 r["ratio_heavy_light"] = round(ratio, 3) if ratio is not None else None
             out.extend(rows)
     return out
+
+
+def _timed_or_error(name: str, cfg: Config, case: BenchCase, calls: int) -> dict:
+    """:func:`time_planner`'s numbers (rounded), or ``{"error": message}`` when the planner
+    raises: its failure is shown in its row, and the other planners are still timed."""
+    try:
+        t = time_planner(name, cfg, case, calls)
+    except Exception as exc:  # noqa: BLE001 - any planner may fail any way
+        first = (str(exc).strip().splitlines() or [""])[0]
+        return {"error": f"{type(exc).__name__}: {first}" if first else type(exc).__name__}
+    return {k: round(v, 4) for k, v in t.items()}
 
 
 def format_bench(records: list[dict]) -> str:
@@ -194,10 +207,13 @@ def format_bench(records: list[dict]) -> str:
     for r in records:
         heavy = r["case"].startswith("heavy") and r["ratio_heavy_light"] is not None
         ratio = f"{r['ratio_heavy_light']:.2f}" if heavy else ""
-        lines.append(f"{r['planner']:<20} {r['particles']:>9} {r['case']:<26} "
-                     f"{r['occluded_m']:>10.1f} {r['hidden_in_range_m']:>10.1f} "
-                     f"{r['median_ms']:>10.3f} {r['p95_ms']:>9.3f} {r['median_cpu_ms']:>8.3f} "
-                     f"{ratio:>11}")
+        case = (f"{r['planner']:<20} {r['particles']:>9} {r['case']:<26} "
+                f"{r['occluded_m']:>10.1f} {r['hidden_in_range_m']:>10.1f} ")
+        if "error" in r:
+            lines.append(f"{case}error: {r['error']}")
+            continue
+        lines.append(f"{case}{r['median_ms']:>10.3f} {r['p95_ms']:>9.3f} "
+                     f"{r['median_cpu_ms']:>8.3f} {ratio:>11}")
     return "\n".join(lines)
 
 
@@ -212,6 +228,13 @@ def bench_planners_command(config: Config, *, planners: list[str] | None,
         print(format_bench(records))
         nets = sorted({(r["case"], r["network"]) for r in records})
         print("cases: " + "; ".join(f"{c} = {n}" for c, n in nets))
+    failed = [r for r in records if "error" in r]
+    if failed:  # like a failed run: its row says what happened, and the exit status is 1
+        r, more = failed[0], len(failed) - 1
+        print(f"sumo-bireach: error: bench planners: {r['planner']} failed "
+              f"({r['particles']} particles, {r['case']}): {r['error']}"
+              + (f" (and {more} more cases)" if more else ""), file=sys.stderr)
+        return 1
     return 0
 
 
