@@ -10,6 +10,7 @@ errored exits 3; killed workers leave no temporary folders.
 from __future__ import annotations
 
 import csv
+import errno
 import gzip
 import os
 import re
@@ -21,7 +22,8 @@ import pytest
 
 from sumo_bireach.api import Planner
 from sumo_bireach.cli import main as cli_main
-from sumo_bireach.records import RESULT_COLUMNS, format_row
+from sumo_bireach.records import RESULT_COLUMNS, format_row, read_runs, strip_timing
+from sumo_bireach.runner.sweep import journal
 
 ROOT = Path(__file__).resolve().parents[1]
 SYNTHETIC = ROOT / "networks" / "synthetic"
@@ -188,6 +190,96 @@ def test_config_replaces_a_file_only_with_force(tmp_path, capsys):
     assert cli_main(["config", "-o", str(target), "--force"]) == 0
     assert target.read_text() == text and text.startswith("[")
     assert sorted(p.name for p in target.parent.iterdir()) == ["c.toml"]  # no temporary file
+
+
+# --- sweep without Ray ----------------------------------------------------------------------------
+
+
+@pytest.mark.unit
+def test_sweep_with_an_unusable_ray_writes_nothing(tmp_path):
+    fake = tmp_path / "fake"
+    (fake / "ray").mkdir(parents=True)
+    (fake / "ray" / "__init__.py").write_text('raise ImportError("no ray here")\n')
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(fake), *sys.path]))
+    out = tmp_path / "out"
+    p = _cli("sweep", NET, "--scenarios", "1", "--planners", "naive", "--executor", "ray",
+             "--out", str(out), "--no-progress", env=env)
+    _one_line(p, 2, r"--executor ray needs Ray")
+    assert not out.exists()
+
+
+# --- a sweep on a full disk -----------------------------------------------------------------------
+
+
+def _sweep_argv(out: Path, scenarios: int = 4) -> list[str]:
+    """A small sweep of naive on the synthetic network, one job, into ``out``."""
+    return ["sweep", NET, "--scenarios", str(scenarios), "--planners", "naive", "--jobs", "1",
+            "--out", str(out), "--no-progress"]
+
+
+@pytest.mark.slow
+def test_a_full_disk_stops_the_sweep_with_one_line_and_the_rerun_recovers(tmp_path, monkeypatch,
+                                                                        capsys):
+    reference = tmp_path / "reference"
+    assert cli_main(_sweep_argv(reference)) == 0
+    capsys.readouterr()
+
+    real_append = journal.RunsJournal.append
+    written = []
+
+    def full_disk(self, line):  # two rows fit; the third is cut off half-way, as ENOSPC does
+        if self.path.name != "runs.csv":
+            return real_append(self, line)
+        if len(written) == 2:
+            os.write(self._fd, line.encode()[: len(line) // 2])
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        written.append(line)
+        return real_append(self, line)
+
+    monkeypatch.setattr(journal.RunsJournal, "append", full_disk)
+    out = tmp_path / "full"
+    assert cli_main(_sweep_argv(out)) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert re.fullmatch(r"sumo-bireach: error: cannot write .*full/runs\.csv: No space left on "
+                        r"device; the 2 finished rows before it are kept; rerun the same "
+                        r"command to continue", err[0]), err[0]
+    left = read_runs(out / "runs.csv")
+    assert len(left.lines) == 2 and left.torn_bytes > 0  # whole rows, and a partial last one
+
+    monkeypatch.setattr(journal.RunsJournal, "append", real_append)  # space again
+    assert cli_main(_sweep_argv(out)) == 0
+    assert "4 runs requested, 2 already done, 2 run now" in capsys.readouterr().out
+    assert strip_timing(read_runs(out / "runs.csv").rows()) == \
+        strip_timing(read_runs(reference / "runs.csv").rows())
+    assert (out / "table.md").read_bytes() == (reference / "table.md").read_bytes()
+
+
+# --- exit 3: a sweep that finished with error rows ---------------------------------------------
+
+
+@pytest.mark.slow
+def test_a_sweep_whose_runs_errored_exits_3_and_a_failed_run_1(tmp_path, monkeypatch, capsys):
+    monkeypatch.syspath_prepend(str(TESTS_DIR))  # the workers import this module by name
+    bad = f"{__name__}:RaisePlanner"
+    out = tmp_path / "o"
+    argv = ["sweep", NET, "--scenarios", "2", "--planners", f"naive,{bad}", "--jobs", "1",
+            "--out", str(out), "--no-progress"]
+    assert cli_main(argv) == 3
+    printed = capsys.readouterr().out
+    assert "4 runs requested" in printed and "; 2 errors" in printed
+    rows = read_runs(out / "runs.csv").rows()
+    assert sorted(r["outcome"] == "error" for r in rows) == [False, False, True, True]
+    assert (out / "table.md").is_file()  # the sweep finished: its report is written
+    # a rerun retries the errors, which fail again: still 3; naive alone is clean again: 0
+    assert cli_main(argv) == 3
+    assert cli_main(["sweep", NET, "--scenarios", "2", "--planners", "naive", "--jobs", "1",
+                     "--out", str(out), "--no-progress"]) == 0
+    capsys.readouterr()
+    # `run` keeps exit 1 for a failed run, with its row
+    assert cli_main(["run", NET, "--planner", bad]) == 1
+    got = capsys.readouterr()
+    assert "outcome" in got.out and "planted failure" in got.err
 
 
 # --- bench planners with a planner that raises --------------------------------------------------

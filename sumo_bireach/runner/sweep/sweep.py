@@ -28,7 +28,7 @@ from pathlib import Path
 from ...config import Config, config_from_dict, tomllib
 from ...errors import InputError
 from ...network import read_meta
-from ...outputs import atomic_write_text, check_output_dir
+from ...outputs import atomic_write_text, check_output_dir, write_error
 from ...records import RUNS_CSV, format_row, read_runs, row_key
 from ..analysis.figures import REPORT_FIGURES
 from ..analysis.report import SUMMARY_CSV, TABLE_MD, write_reports
@@ -48,6 +48,7 @@ from .progress import Progress, format_duration
 CONFIG_TOML = "config.toml"
 PREVIOUS = "previous"
 LOCK_FILE = ".sweep.lock"
+EXIT_RUNS_FAILED = 3  # the sweep finished, but some of its runs are error rows
 _OWN_FILES = (RUNS_CSV, FEASIBILITY_CSV, SUMMARY_CSV, TABLE_MD, CONFIG_TOML, *REPORT_FIGURES)
 
 
@@ -293,16 +294,22 @@ def run_sweep(networks: Sequence[NetworkRef], planners: Sequence[str], scenarios
     request = SweepRequest(tuple(networks), tuple(planners), scenarios, root_seed, out, config,
                            executor_kind=executor_kind, jobs=jobs, ray_address=ray_address,
                            force=force, progress=progress, task_timeout_s=task_timeout_s)
-    lock = lock_results(out)
+    owned = executor is None
+    if owned:  # first: an executor that cannot run (no Ray, no cluster) leaves nothing behind
+        executor = request.new_executor()
     try:
-        return _sweep(request, executor)
+        lock = lock_results(out)
+        try:
+            return _sweep(request, executor)
+        finally:
+            lock.close()
     finally:
-        lock.close()
+        if owned:
+            executor.close()
 
 
 def _sweep(request: SweepRequest, executor) -> SweepResult:
-    """Run the missing runs of ``request`` (on ``executor``, or on one of the request's own) and
-    write the results folder."""
+    """Run the missing runs of ``request`` on ``executor`` and write the results folder."""
     out, config, progress = request.out, request.config, request.progress
     done = prepare_results(out, config, request.root_seed, request.force)
     wanted = request.tasks()
@@ -312,9 +319,6 @@ def _sweep(request: SweepRequest, executor) -> SweepResult:
     sims: Counter = Counter()
     errors: list[dict] = []
     t0 = time.monotonic()
-    owned = executor is None and bool(todo)
-    if owned:
-        executor = request.new_executor()
     bar = None
     try:
         if todo:
@@ -324,7 +328,7 @@ def _sweep(request: SweepRequest, executor) -> SweepResult:
         with RunsJournal(out / RUNS_CSV) as journal:
             if todo:
                 for res in executor.run(todo):
-                    journal.append(format_row(res.row))
+                    _append(journal, format_row(res.row), resumed + bar.done)
                     failed = res.row["outcome"] == "error"
                     if failed:
                         errors.append(res.row)
@@ -341,8 +345,6 @@ def _sweep(request: SweepRequest, executor) -> SweepResult:
     finally:
         if bar is not None:
             bar.close()
-        if owned:
-            executor.close()
     wall = time.monotonic() - t0
     table = finalize_runs(out / RUNS_CSV)
     rows = table.rows()
@@ -353,6 +355,19 @@ def _sweep(request: SweepRequest, executor) -> SweepResult:
                                                  if (out / FEASIBILITY_CSV).is_file() else []),
                               summary_path, table_path, out / CONFIG_TOML],
                        error_rows=errors, cpu_s=dict(cpu), sims=dict(sims))
+
+
+def _append(journal: RunsJournal, line: str, saved: int | None = None) -> None:
+    """One row into ``journal``; a failed write (a full disk) stops the sweep with one line
+    that says what is kept (``saved`` rows before it, when counted): whole rows, and at most a
+    torn last line that the rerun drops before it runs the missing ones."""
+    try:
+        journal.append(line)
+    except OSError as exc:
+        kept = ("every finished row before it is kept" if saved is None
+                else f"the {saved} finished rows before it are kept")
+        raise write_error(exc, journal.path, f"{kept}; rerun the same command to continue"
+                          ) from None
 
 
 def _feasibility_phase(out: Path, todo: list[RunTask], executor, progress: bool,
@@ -372,7 +387,7 @@ def _feasibility_phase(out: Path, todo: list[RunTask], executor, progress: bool,
         try:
             with RunsJournal(path, FEASIBILITY_HEADER) as journal:
                 for res in executor.run(need):
-                    journal.append(format_feasibility(res.row))
+                    _append(journal, format_feasibility(res.row))
                     known[(res.task.network, res.task.index)] = {
                         k: str(v) for k, v in res.row.items()}
                     bar.update(error=bool(res.row["error"]))
@@ -418,4 +433,4 @@ def sweep_command(paths: Sequence[str | Path], config: Config, *,
     where = (f"{jobs} job{'s' if jobs != 1 else ''}, local" if executor_kind == "local"
              else f"ray{' at ' + ray_address if ray_address else ''}")
     print(format_result(res, where))
-    return 0
+    return EXIT_RUNS_FAILED if res.errors else 0
