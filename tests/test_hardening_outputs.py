@@ -14,6 +14,7 @@ import errno
 import gzip
 import os
 import re
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -22,6 +23,7 @@ import pytest
 
 from sumo_bireach.api import Planner
 from sumo_bireach.cli import main as cli_main
+from sumo_bireach.planners.naive import NaivePlanner
 from sumo_bireach.records import RESULT_COLUMNS, format_row, read_runs, strip_timing
 from sumo_bireach.runner.sweep import journal
 
@@ -60,6 +62,16 @@ class RaisePlanner(Planner):
 
     def _plan(self, obs):
         raise RuntimeError("planted failure")
+
+
+class KillSelfPlanner(NaivePlanner):
+    """Kills its own process half a second into the run, when SUMO's temporary folder exists:
+    what a segfaulting SUMO does to a worker."""
+
+    def _plan(self, obs):
+        if obs.t_s > 0.5:
+            os.kill(os.getpid(), signal.SIGKILL)
+        return super()._plan(obs)
 
 
 # --- the table of bad outputs -------------------------------------------------------------------
@@ -280,6 +292,24 @@ def test_a_sweep_whose_runs_errored_exits_3_and_a_failed_run_1(tmp_path, monkeyp
     assert cli_main(["run", NET, "--planner", bad]) == 1
     got = capsys.readouterr()
     assert "outcome" in got.out and "planted failure" in got.err
+
+
+# --- killed workers leave no temporary folders -----------------------------------------------
+
+
+@pytest.mark.slow
+def test_killed_workers_leave_no_temporary_folders(tmp_path):
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    env = dict(os.environ, TMPDIR=str(tmp),
+               PYTHONPATH=os.pathsep.join([str(TESTS_DIR), *sys.path]))
+    out = tmp_path / "o"
+    p = _cli("sweep", NET, "--scenarios", "2", "--planners", f"{__name__}:KillSelfPlanner",
+             "--jobs", "2", "--out", str(out), "--no-progress", env=env)
+    assert p.returncode == 3, p.stderr
+    rows = read_runs(out / "runs.csv").rows()
+    assert len(rows) == 2 and all("SIGKILL" in r["error"] for r in rows)
+    assert sorted(p.name for p in tmp.iterdir()) == []
 
 
 # --- bench planners with a planner that raises --------------------------------------------------

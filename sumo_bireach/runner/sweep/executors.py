@@ -16,7 +16,9 @@ from __future__ import annotations
 
 import collections
 import os
+import shutil
 import signal
+import tempfile
 import time
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
@@ -210,10 +212,11 @@ def _worker_main(conn, config: Config) -> None:
 
 
 class _Worker:
-    def __init__(self, ctx, config: Config) -> None:
+    def __init__(self, ctx, config: Config, tmp_root: str) -> None:
         self.conn, child = ctx.Pipe(duplex=True)
-        saved = {k: os.environ.get(k) for k in _THREAD_ENV}
-        os.environ.update({k: "1" for k in _THREAD_ENV})  # inherited by the spawned child
+        env = {**dict.fromkeys(_THREAD_ENV, "1"), "TMPDIR": tmp_root}
+        saved = {k: os.environ.get(k) for k in env}
+        os.environ.update(env)  # inherited by the spawned child
         try:
             self.proc = ctx.Process(target=_worker_main, args=(child, config), daemon=True,
                                     name="sumo-bireach-worker")
@@ -247,7 +250,11 @@ class _Worker:
 
 
 class LocalExecutor:
-    """``jobs`` spawned worker processes, one task each at a time. Reusable across sweeps."""
+    """``jobs`` spawned worker processes, one task each at a time. Reusable across sweeps.
+
+    The workers' TMPDIR is one temporary root of the pool's, removed when the pool closes (or
+    is terminated): a worker killed in a run leaves no temporary folder behind.
+    """
 
     name = "local"
 
@@ -260,6 +267,7 @@ class LocalExecutor:
         self.task_timeout_s = _checked_timeout(task_timeout_s)
         self._ctx = multiprocessing.get_context("spawn")
         self._workers: list[_Worker] = []
+        self._tmp_root: str | None = None
         self.restarts = 0
 
     @property
@@ -267,9 +275,18 @@ class LocalExecutor:
         return self.jobs
 
     def start(self) -> Self:
+        if self._tmp_root is None:
+            self._tmp_root = tempfile.mkdtemp(prefix="sumo-bireach-workers-")
         while len(self._workers) < self.jobs:
-            self._workers.append(_Worker(self._ctx, self.config))
+            self._workers.append(_Worker(self._ctx, self.config, self._tmp_root))
         return self
+
+    def _remove_tmp_root(self) -> None:
+        """The workers' temporary folders (their TMPDIR), gone with the workers: a worker killed
+        in a run (a crash, --task-timeout) cannot remove its own."""
+        if self._tmp_root is not None:
+            shutil.rmtree(self._tmp_root, ignore_errors=True)
+            self._tmp_root = None
 
     def warm_up(self, network_paths: Iterable[str] = ()) -> None:
         """Wait until every worker has imported the simulation code and loaded these networks
@@ -285,11 +302,13 @@ class LocalExecutor:
         for w in self._workers:
             w.stop()
         self._workers = []
+        self._remove_tmp_root()
 
     def terminate(self) -> None:
         for w in self._workers:
             w.kill()
         self._workers = []
+        self._remove_tmp_root()
 
     def __enter__(self) -> Self:
         return self.start()
@@ -382,7 +401,7 @@ class LocalExecutor:
     def _replace(self, i: int) -> _Worker:
         self._workers[i].kill()
         self.restarts += 1
-        self._workers[i] = _Worker(self._ctx, self.config)
+        self._workers[i] = _Worker(self._ctx, self.config, self._tmp_root)
         return self._workers[i]
 
 
