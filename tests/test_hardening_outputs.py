@@ -108,27 +108,18 @@ def places(tmp_path) -> Path:
 
 
 NET = str(SYNTHETIC)
-CASES = [
-    # run: a folder it cannot make, a file in a place it cannot write, drawing options
-    (["run", NET, "--planner", "naive", "--plot", "/proc/x"], 2,
-     r"--plot /proc/x: cannot write in /proc"),
-    (["run", NET, "--planner", "naive", "--plot", "/sys/x"], 2,
-     r"--plot /sys/x: cannot write in /sys"),
-    (["run", NET, "--planner", "naive", "--trace", "/proc/version"], 2,
-     r"--trace /proc/version: cannot write in /proc"),
-    (["run", NET, "--planner", "naive", "--export-sumo", "/sys/x"], 2,
-     r"--export-sumo /sys/x: cannot write in /sys"),
-    (["run", NET, "--planner", "naive", "--save-scenario", "/proc/x.toml"], 2,
-     r"--save-scenario /proc/x\.toml: cannot write in /proc"),
-    (["run", NET, "--planner", "naive", "--explain", "/proc/x/e.csv"], 2,
-     r"--explain /proc/x/e\.csv: cannot write in /proc"),
-    (["run", NET, "--planner", "naive", "--plot", "{tmp}/afile/frames"], 2,
-     r"--plot .*afile/frames: .*afile is not a folder"),
-    (["run", NET, "--planner", "naive", "--animate"], 2, r"--animate: needs --plot DIR"),
-    (["run", NET, "--planner", "naive", "--plot", "{tmp}/frames", "--frames", "0"], 2,
-     r"--frames: must be at least 1, got 0"),
-    (["run", NET, "--planner", "naive", "--plot", "{tmp}/frames", "--frames", "-2"], 2,
-     r"--frames: must be at least 1, got -2"),
+RUN = ["run", NET, "--planner", "naive"]
+# run's outputs in places that cannot be written: (option, path, the folder it names)
+UNWRITABLE = [("--plot", "/proc/x", "/proc"), ("--plot", "/sys/x", "/sys"),
+              ("--trace", "/proc/version", "/proc"), ("--export-sumo", "/sys/x", "/sys"),
+              ("--save-scenario", "/proc/x.toml", "/proc"), ("--explain", "/proc/x/e.csv", "/proc")]
+CASES = [(RUN + [flag, path], 2, f"{flag} {re.escape(path)}: cannot write in {folder}")
+         for flag, path, folder in UNWRITABLE] + [
+    # run: a file in the way, drawing options
+    (RUN + ["--plot", "{tmp}/afile/frames"], 2, r"--plot .*afile/frames: .*afile is not a folder"),
+    (RUN + ["--animate"], 2, r"--animate: needs --plot DIR"),
+    (RUN + ["--plot", "{tmp}/frames", "--frames", "0"], 2, r"--frames: must be at least 1, got 0"),
+    (RUN + ["--plot", "{tmp}/f", "--frames", "-2"], 2, r"--frames: must be at least 1, got -2"),
     # sweep
     (["sweep", NET, "--scenarios", "1", "--planners", "naive", "--out", "/proc/x"], 2,
      r"--out /proc/x: cannot write in /proc"),
