@@ -1,5 +1,6 @@
 """A network folder (SPEC §2) as an immutable road map: lanes, movements through the centre
-junction in curvilinear form, the driving surface, and the occluders.
+junction in curvilinear form, the driving surface, and the occluders; and the checks of its
+valid geometry (SPEC §2), which every load and every `networks build` runs.
 
 Reads ``net.net.xml.gz`` with sumolib (no simulation) and ``buildings.poly.xml.gz`` as XML.
 """
@@ -16,17 +17,30 @@ from pathlib import Path
 
 import numpy as np
 import shapely
-from shapely.geometry import LineString, Polygon, box
-from shapely.ops import unary_union
+from shapely.geometry import LineString, Point, Polygon, box
+from shapely.ops import nearest_points, substring, unary_union
 
 from .caches import cache
-from .config import Occluders, WorldConfig
+from .config import EgoConfig, Occluders, TrafficConfig, WorldConfig
 from .errors import InputError
 from .geometry.path import Path as CurvePath
 
 DIRECTIONS = {"s": "straight", "l": "left", "L": "left", "r": "right", "R": "right"}
 PASSENGER = "passenger"
 _MAX_CHAIN_M = 400.0
+
+# Valid geometry (SPEC §2). Two vehicles of the SPEC's width (1.8 m, the config's defaults) on
+# centre lines closer than this touch: a conflict zone, as the planners compute it, lies there.
+VEHICLE_WIDTH_M = max(EgoConfig().width_m, TrafficConfig().width_m)
+# A lane narrower than this cannot hold a 1.8 m vehicle with 0.1 m on either side; one wider than
+# this is no traffic lane (SUMO's default is 3.2 m, a motorway's 3.75 m) but a road drawn as one.
+LANE_WIDTH_MIN_M = 2.0
+LANE_WIDTH_MAX_M = 6.0
+# netconvert cuts lanes at the junction's outline (within 1.1 cm on every committed network).
+JUNCTION_TOUCH_M = 0.5
+# An arm's lane ends at least this fraction of its length away from the junction: a lane that
+# curls back is no arm (a half circle reaches 0.64; the committed networks reach 0.74 or more).
+ARM_REACH_MIN = 0.5
 
 
 @dataclass(frozen=True, eq=False)
@@ -138,6 +152,8 @@ class RoadMap:
     surface: Polygon  # union of lane and junction shapes (the driving surface)
     occluders: shapely.Geometry  # solid buildings (buffer rule or OSM footprints)
     meta: dict = field(repr=False)
+    # every junction's area (the centre's and those at the arms' ends), for the geometry checks
+    junction_areas: shapely.Geometry = field(default_factory=Polygon, repr=False)
 
     @property
     def name_key(self) -> int:
@@ -253,7 +269,8 @@ def _lane_polygon(path: CurvePath, width: float) -> Polygon:
 
 
 def load_roadmap(folder: str | Path, world: WorldConfig | None = None) -> RoadMap:
-    """Load a network folder; raise :class:`InputError` with a one-line reason when it is bad."""
+    """Load a network folder; raise :class:`InputError` with a one-line reason when it is bad,
+    its geometry included (:func:`geometry_violation`)."""
     world = world or WorldConfig()
     folder = Path(folder)
     if not folder.exists():
@@ -263,7 +280,18 @@ def load_roadmap(folder: str | Path, world: WorldConfig | None = None) -> RoadMa
     meta = read_meta(folder)
     if "junction_id" not in meta:
         raise InputError(f"{folder / 'meta.json'}: missing 'junction_id'")
-    return _build_roadmap(folder.resolve(), meta, world)
+    rm = _build_roadmap(folder.resolve(), meta, world)
+    violation = geometry_violation(rm)
+    if violation is not None:
+        raise InputError(f"{folder}: invalid geometry: {violation}")
+    return rm
+
+
+def roadmap_of_net(net_path: Path, junction_id: str) -> RoadMap:
+    """The road map of one SUMO network file around one junction, unchecked and without
+    occluders (``networks build`` checks what netconvert made before it keeps it)."""
+    return _build_roadmap(Path(net_path).parent, {"junction_id": junction_id},
+                          WorldConfig(occluders=Occluders.OSM), net_path=Path(net_path))
 
 
 @cache(maxsize=8)
@@ -276,10 +304,12 @@ def cached_roadmap(folder: str | Path, world: WorldConfig) -> RoadMap:
     return _cached(str(Path(folder).resolve()), world.occluders.value, world.buffer_m)
 
 
-def _build_roadmap(folder: Path, meta: dict, world: WorldConfig) -> RoadMap:
-    net = _read_net(folder / "net.net.xml.gz")
+def _build_roadmap(folder: Path, meta: dict, world: WorldConfig,
+                   net_path: Path | None = None) -> RoadMap:
+    net_path = net_path or folder / "net.net.xml.gz"
+    net = _read_net(net_path)
     if not net.getEdges():
-        raise InputError(f"{folder / 'net.net.xml.gz'}: not a readable SUMO network (no edges)")
+        raise InputError(f"{net_path}: not a readable SUMO network (no edges)")
     jid = str(meta["junction_id"])
     try:
         node = net.getNode(jid)
@@ -324,12 +354,9 @@ def _build_roadmap(folder: Path, meta: dict, world: WorldConfig) -> RoadMap:
 
     xmin, ymin, xmax, ymax = net.getBBoxXY()[0] + net.getBBoxXY()[1]
     junction_shape = Polygon(node.getShape()) if len(node.getShape()) >= 3 else Polygon()
-    parts = [_lane_polygon(lane.path, lane.width_m) for lane in lanes.values()]
-    for n in net.getNodes():
-        shp = n.getShape()
-        if len(shp) >= 3:
-            parts.append(Polygon(shp).buffer(0))
-    surface = unary_union(parts)
+    nodes = [Polygon(n.getShape()).buffer(0) for n in net.getNodes() if len(n.getShape()) >= 3]
+    surface = unary_union([_lane_polygon(lane.path, lane.width_m) for lane in lanes.values()]
+                          + nodes)
     bounds = box(xmin, ymin, xmax, ymax)
     if world.occluders is Occluders.BUFFER:
         occluders = bounds.difference(surface.buffer(world.buffer_m))
@@ -338,7 +365,7 @@ def _build_roadmap(folder: Path, meta: dict, world: WorldConfig) -> RoadMap:
     return RoadMap(name=str(meta.get("name") or folder.name), folder=folder, junction_id=jid,
                    junction_shape=junction_shape, lanes=lanes, movements=movements,
                    incoming_edges=tuple(incoming), bbox=(xmin, ymin, xmax, ymax), surface=surface,
-                   occluders=occluders, meta=meta)
+                   occluders=occluders, meta=meta, junction_areas=unary_union(nodes))
 
 
 def _unique(items: list):
@@ -446,3 +473,120 @@ def _internal_between(net, a, b) -> list:
         nxt = [c for c in vl.getOutgoing() if c.getToLane().getID() == b.getID()]
         vid = nxt[0].getViaLaneID() if nxt else ""
     return out
+
+
+# --- valid geometry (SPEC §2) ---------------------------------------------------------------------
+
+
+def geometry_violation(rm: RoadMap) -> str | None:
+    """The first way in which a road map breaks SPEC §2's valid geometry, as a one-line reason
+    (None: it holds): lane widths of traffic lanes, arms that leave the junction, lanes of
+    different edges apart outside the junctions, a stop line before every conflict."""
+    for check in (_lane_width_violation, _arm_violation, _lane_overlap_violation,
+                  _stop_line_violation):
+        violation = check(rm)
+        if violation is not None:
+            return violation
+    return None
+
+
+def _lane_width_violation(rm: RoadMap) -> str | None:
+    """A lane narrower or wider than a traffic lane can be."""
+    for lane_id in sorted(rm.lanes):
+        width_m = rm.lanes[lane_id].width_m
+        if not LANE_WIDTH_MIN_M <= width_m <= LANE_WIDTH_MAX_M:
+            return (f"lane {lane_id} is {width_m:g} m wide (a traffic lane is "
+                    f"{LANE_WIDTH_MIN_M:g} to {LANE_WIDTH_MAX_M:g} m)")
+    return None
+
+
+def _arm_lanes(rm: RoadMap) -> list[tuple[Lane, bool]]:
+    """The arms' lanes at the centre junction that movements use, in id order: (lane, True)
+    for an incoming lane, (lane, False) for an outgoing one."""
+    incoming: dict[str, bool] = {}
+    for m in rm.movements.values():
+        for lane_id in m.lanes:
+            edge_id = rm.lanes[lane_id].edge_id
+            if edge_id in (m.from_edge, m.to_edge):
+                incoming[lane_id] = edge_id == m.from_edge
+    return [(rm.lanes[lane_id], incoming[lane_id]) for lane_id in sorted(incoming)]
+
+
+def _arm_violation(rm: RoadMap) -> str | None:
+    """An arm that does not really leave the junction: an incoming lane that does not end at
+    the junction's outline (its stop line) or an outgoing one that does not begin there, a lane
+    that runs inside the junction, or one whose far end is not well away from it."""
+    junction = rm.junction_shape
+    if junction.is_empty or not junction.area > 0:
+        return f"junction {rm.junction_id} has no outline"
+    for lane, incoming in _arm_lanes(rm):
+        kind = "incoming" if incoming else "outgoing"
+        points = lane.path.points
+        near, far = (points[-1], points[0]) if incoming else (points[0], points[-1])
+        gap_m = junction.distance(Point(near))
+        if gap_m > JUNCTION_TOUCH_M:
+            return (f"{kind} lane {lane.lane_id} {'ends' if incoming else 'begins'} {gap_m:.2f} m "
+                    f"away from junction {rm.junction_id} (its stop line must be on the outline)")
+        inside_m = LineString(points).intersection(junction).length
+        if inside_m > JUNCTION_TOUCH_M:
+            return (f"{kind} lane {lane.lane_id} runs {inside_m:.2f} m inside junction "
+                    f"{rm.junction_id}")
+        reach_m = junction.distance(Point(far))
+        if reach_m < ARM_REACH_MIN * lane.path.length:
+            return (f"{kind} lane {lane.lane_id} does not lead away from junction "
+                    f"{rm.junction_id}: its far end is {reach_m:.2f} m from it after "
+                    f"{lane.path.length:.2f} m of lane")
+    return None
+
+
+def _joined(a: Lane, b: Lane) -> bool:
+    """Whether one lane continues the other (they meet end to start, at a node without area)."""
+    return bool(np.hypot(*(a.path.points[-1] - b.path.points[0])) < 0.1
+                or np.hypot(*(b.path.points[-1] - a.path.points[0])) < 0.1)
+
+
+def _lane_overlap_violation(rm: RoadMap) -> str | None:
+    """The closest two lanes of different edges whose centre lines come nearer than a vehicle
+    width outside the junctions: vehicles on them would touch, an ego there would start inside a
+    conflict zone (two one-way OSM ways drawn close together make such lanes)."""
+    lanes = sorted((lane for lane in rm.lanes.values() if not lane.internal),
+                   key=lambda lane: lane.lane_id)
+    lines = [LineString(lane.path.points).difference(rm.junction_areas) for lane in lanes]
+    pairs = shapely.STRtree(lines).query(lines, predicate="dwithin", distance=VEHICLE_WIDTH_M)
+    close = []
+    for i, j in zip(*pairs, strict=True):
+        a, b = lanes[i], lanes[j]
+        if i < j and a.edge_id != b.edge_id and not _joined(a, b):
+            gap_m = float(lines[i].distance(lines[j]))
+            if gap_m < VEHICLE_WIDTH_M:
+                close.append((gap_m, a.lane_id, b.lane_id))
+    if not close:
+        return None
+    gap_m, a_id, b_id = min(close)
+    return (f"lanes {a_id} and {b_id} of different edges are {gap_m:.2f} m apart outside the "
+            f"junction, centre to centre (vehicles {VEHICLE_WIDTH_M:g} m wide on them would "
+            f"touch)")
+
+
+def _stop_line_violation(rm: RoadMap) -> str | None:
+    """A movement whose approach (its path up to the stop line) comes nearer than a vehicle
+    width to a movement of another approach: a vehicle waiting at that stop line would already
+    stand in the other's way, so the stop line is not before every conflict."""
+    ids = sorted(rm.movements)
+    paths = [LineString(rm.movements[mid].path.points) for mid in ids]
+    approaches = [substring(path, 0.0, rm.movements[mid].stop_s) for path, mid in zip(
+        paths, ids, strict=True)]
+    pairs = shapely.STRtree(paths).query(approaches, predicate="dwithin",
+                                         distance=VEHICLE_WIDTH_M)
+    for i, j in sorted(zip(*pairs, strict=True)):
+        m, other = rm.movements[ids[i]], rm.movements[ids[j]]
+        gap_m = float(approaches[i].distance(paths[j]))
+        if m.from_edge == other.from_edge or gap_m >= VEHICLE_WIDTH_M:
+            continue
+        where = nearest_points(approaches[i], paths[j])[0]
+        before_m = m.stop_s - float(approaches[i].project(where))
+        return (f"movement {m.movement_id} has no stop line before its conflict with movement "
+                f"{other.movement_id}: that one passes {gap_m:.2f} m from its path "
+                f"{before_m:.2f} m before the stop line (less than a vehicle width, "
+                f"{VEHICLE_WIDTH_M:g} m)")
+    return None
