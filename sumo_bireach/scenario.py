@@ -14,10 +14,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import shapely
 import tomli_w
 
-from .config import Config, tomllib
+from .caches import cache
+from .config import Config, EgoConfig, tomllib
 from .errors import InputError
+from .geometry.footprint import rectangle_corners
 from .network import Movement, RoadMap
 
 SCENARIO_FORMAT = 1
@@ -122,6 +125,38 @@ def timed_other(m: Movement, vehicle_id: str, speed_mps: float, arrival_s: float
                      round(float(depart_front), 6), round(arrival_s, 6))
 
 
+def ego_start_front_s(m: Movement, ego: EgoConfig) -> float:
+    """The ego's start on movement ``m`` (front arc length, m; SPEC §3): ``start_before_stop_m``
+    before the stop line, or ``start_min_after_arm_start_m`` after the arm's start where the arm
+    is shorter, and never with part of the car off the network."""
+    start = m.stop_s - ego.start_before_stop_m
+    if start < ego.start_min_after_arm_start_m:
+        start = min(ego.start_min_after_arm_start_m, m.stop_s)
+    return max(start, ego.length_m)
+
+
+@cache(maxsize=16)
+def _corridors(rm: RoadMap, width_m: float) -> tuple[tuple[str, str, shapely.Geometry], ...]:
+    """Every movement's corridor (its path widened to ``width_m``, flat ends), with the edge it
+    comes from and its id, in id order."""
+    return tuple((m.from_edge, mid, shapely.buffer(shapely.linestrings(m.path.points),
+                                                   width_m / 2.0, cap_style="flat"))
+                 for mid, m in sorted(rm.movements.items()))
+
+
+def start_conflict(rm: RoadMap, m: Movement, front_s_m: float, config: Config) -> str | None:
+    """The movement of another approach whose corridor (the others' width) the ego's footprint
+    overlaps with its front at ``front_s_m`` on ``m``: the ego would start inside a conflict
+    zone with it. None when it starts clear of them all."""
+    length_m, width_m = config.ego.length_m, config.ego.width_m
+    center, heading = m.path.vehicle_pose(front_s_m - 0.5 * length_m, length_m)
+    footprint = shapely.Polygon(rectangle_corners(center, heading, length_m, width_m))
+    for from_edge, mid, corridor in _corridors(rm, round(config.traffic.width_m, 6)):
+        if from_edge != m.from_edge and footprint.intersects(corridor):
+            return mid
+    return None
+
+
 def generate_scenario(rm: RoadMap, root_seed: int, index: int, config: Config) -> Scenario:
     """The scenario (root_seed, index) on this network. Same inputs, same scenario, always."""
     if root_seed < 0 or index < 0:
@@ -135,10 +170,12 @@ def generate_scenario(rm: RoadMap, root_seed: int, index: int, config: Config) -
     ego_arm = arms[int(rng.integers(len(arms)))]
     ego_moves = sorted(rm.edge_movements(ego_arm).values(), key=lambda m: m.movement_id)
     ego_m = ego_moves[int(rng.integers(len(ego_moves)))]
-    start = ego_m.stop_s - ego_cfg.start_before_stop_m
-    if start < ego_cfg.start_min_after_arm_start_m:
-        start = min(ego_cfg.start_min_after_arm_start_m, ego_m.stop_s)
-    start = max(start, ego_cfg.length_m)  # the whole car starts on the network
+    start = ego_start_front_s(ego_m, ego_cfg)
+    foe = start_conflict(rm, ego_m, start, config)
+    if foe is not None:
+        raise InputError(f"network {rm.name}: movement {ego_m.movement_id}: the ego would start "
+                         f"inside a conflict zone with movement {foe} ({ego_m.stop_s - start:.2f} "
+                         f"m before its stop line)")
     goal = min(ego_m.exit_s + ego_cfg.goal_after_junction_m, ego_m.length)
     ego = EgoSpec(ego_m.movement_id, round(float(start), 6), ego_cfg.start_speed_mps,
                   round(float(goal), 6))
@@ -260,9 +297,11 @@ def read_scenario(path: str | Path) -> Scenario:
                     ego=ego, others=tuple(others), config_overrides=dict(overrides))
 
 
-def validate_scenario(sc: Scenario, rm: RoadMap) -> None:
-    """Every movement must exist on the network and every position lie on its movement (a
-    departure on a normal lane, not past the route's end); a one-line InputError otherwise."""
+def validate_scenario(sc: Scenario, rm: RoadMap, config: Config | None = None) -> None:
+    """Every movement must exist on the network, every position lie on its movement (a
+    departure on a normal lane, not past the route's end), and the ego start outside every
+    conflict zone (sized by ``config``; by default the defaults with the scenario's own
+    ``[config]``); a one-line InputError otherwise."""
     for mid in [sc.ego.movement_id] + [o.movement_id for o in sc.others]:
         if mid not in rm.movements:
             raise InputError(f"scenario: movement {mid!r} is not in network {rm.name}")
@@ -272,6 +311,12 @@ def validate_scenario(sc: Scenario, rm: RoadMap) -> None:
         if not 0.0 <= s <= route.length + 1e-6:
             raise InputError(f"scenario: {what} = {s:g} is not on the ego's movement "
                              f"(0 to {route.length:.2f} m)")
+    config = config or Config().merged(sc.config_overrides)
+    foe = start_conflict(rm, route, sc.ego.start_front_s_m, config)
+    if foe is not None:
+        raise InputError(f"scenario: ego.start_front_s_m = {sc.ego.start_front_s_m:g} is inside a "
+                         f"conflict zone with movement {foe} of network {rm.name} (the ego must "
+                         f"start clear of every other approach)")
     for k, o in enumerate(sc.others):
         mv = rm.movements[o.movement_id]
         if not 0.0 <= o.depart_front_s_m <= mv.length + 1e-6:
