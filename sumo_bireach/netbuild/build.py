@@ -37,6 +37,7 @@ from .osm_input import (
     city_from_filename,
     file_sha256,
     read_extracts,
+    slug,
     write_buildings_osm,
     write_roads_osm,
 )
@@ -218,7 +219,7 @@ def _group_extracts(extracts: list[str | Path], city: str | None) -> list[tuple[
 
 
 def _clean_city(city: str) -> str:
-    cleaned = re.sub(r"[^a-z0-9]+", "-", city.strip().lower()).strip("-")
+    cleaned = slug(city)
     if not cleaned:
         raise InputError(f"--city {city!r}: needs letters or digits")
     return cleaned

@@ -11,6 +11,7 @@ import bz2
 import gzip
 import hashlib
 import re
+import unicodedata
 from dataclasses import dataclass, field
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
@@ -82,15 +83,38 @@ class OsmData:
         return out
 
 
+# Latin letters that Unicode does not decompose into an ASCII letter and accents.
+_LATIN_LETTERS = {"ß": "ss", "æ": "ae", "œ": "oe", "ø": "o", "đ": "d", "ð": "d", "þ": "th",
+                  "ł": "l", "ı": "i"}
+
+
+def slug(text: str) -> str:
+    """``text`` as a token of a folder name: lower case, Latin letters without their accents
+    ('Hälsinki city' -> 'halsinki-city'), letters and digits of other scripts kept as they are,
+    every run of anything else one '-'; '' when no letter or digit is left."""
+    out = []
+    for ch in unicodedata.normalize("NFC", text.lower()):
+        if unicodedata.combining(ch):
+            continue
+        base = "".join(c for c in unicodedata.normalize("NFKD", ch) if not unicodedata.combining(c))
+        if base.isascii() and base.isalnum():
+            out.append(base)
+        elif ch in _LATIN_LETTERS:
+            out.append(_LATIN_LETTERS[ch])
+        else:
+            out.append(ch if ch.isalnum() else "-")
+    return re.sub(r"-+", "-", "".join(out)).strip("-")
+
+
 def city_from_filename(path: str | Path) -> str:
-    """The city token of an extract name: 'austin-downtown-south.osm.gz' -> 'austin'."""
+    """The city token of an extract name: 'austin-downtown-south.osm.gz' -> 'austin',
+    'Hälsinki.osm' -> 'halsinki' (see :func:`slug`)."""
     name = Path(path).name.lower()
     for suffix in SUPPORTED_SUFFIXES:
         if name.endswith(suffix):
             name = name[: -len(suffix)]
             break
-    token = re.split(r"[^a-z0-9]+", name)[0] if name else ""
-    return token or "osm"
+    return slug(name).split("-")[0] or "osm"
 
 
 def file_sha256(path: Path) -> str:
