@@ -26,6 +26,7 @@ from pathlib import Path
 
 from .. import __version__
 from ..errors import InputError, SumoError
+from ..network import RoadMap, geometry_violation, roadmap_of_net
 from ..sumo_tools import sumo_version as _sumo_version
 from ..sumo_tools import tool_path
 from .crop import CropArm, NetInfo, edge_length_m, make_crop, read_net_info
@@ -293,6 +294,7 @@ def _build_one(
     _check_crop(info, crop_arms)
     if not info.conflicting_pairs():
         raise _Skip("no conflicting movement")
+    _checked_roadmap(net_xml, junction, jdir)
 
     ids = osm_node_ids(junction)
     lonlat = _lonlat_of(ctx.data, ids)
@@ -338,6 +340,20 @@ def _build_one(
     }
     write_json(out / "meta.json", meta)
     return meta
+
+
+def _checked_roadmap(net_xml: Path, junction: str, jdir: Path) -> RoadMap:
+    """The road map of the network netconvert built from the crop; a skip with the reason when
+    it does not load or breaks the valid geometry (SPEC §2)."""
+    try:
+        rm = roadmap_of_net(net_xml, junction)
+    except InputError as exc:
+        raise _Skip(f"cropped network does not load ({str(exc).replace(f'{jdir}{os.sep}', '')})"
+                    ) from None
+    violation = geometry_violation(rm)
+    if violation is not None:
+        raise _Skip(f"invalid geometry: {violation}")
+    return rm
 
 
 def _arm_meta(info: NetInfo, arm: CropArm) -> dict:
