@@ -25,8 +25,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .. import __version__
+from ..config import EgoConfig
 from ..errors import InputError, SumoError
 from ..network import RoadMap, geometry_violation, roadmap_of_net
+from ..scenario import ego_start_front_s
 from ..sumo_tools import sumo_version as _sumo_version
 from ..sumo_tools import tool_path
 from .crop import CropArm, NetInfo, edge_length_m, make_crop, read_net_info
@@ -113,7 +115,9 @@ class ExtractSummary:
 
     found: junctions with three or more arms (road splits and dead ends do not count) whose OSM
     node is in this extract (a junction in several overlapping extracts counts for the first).
-    built: network folder names. skipped: (junction, reason) for the others.
+    built: network folder names. skipped: (junction, reason) for the others. short_arms:
+    (network, its meta.json 'short_arms') for the built ones whose arms the arm length cut too
+    short for the ego's start.
     """
 
     extract: str
@@ -121,6 +125,7 @@ class ExtractSummary:
     found: int = 0
     built: list[str] = field(default_factory=list)
     skipped: list[tuple[str, str]] = field(default_factory=list)
+    short_arms: list[tuple[str, dict]] = field(default_factory=list)
 
 
 @dataclass
@@ -142,6 +147,10 @@ class BuildSummary:
     def skipped(self) -> list[tuple[str, str]]:
         return [s for e in self.extracts for s in e.skipped]
 
+    @property
+    def short_arms(self) -> list[tuple[str, dict]]:
+        return [s for e in self.extracts for s in e.short_arms]
+
     def format(self) -> str:
         lines = []
         for e in self.extracts:
@@ -159,7 +168,22 @@ class BuildSummary:
             lines.append("skipped junctions:")
             for jid, reason in self.skipped:
                 lines.append(f"  {jid}: {reason}")
+        lines += _short_arm_lines(self.short_arms)
         return "\n".join(lines)
+
+
+def _short_arm_lines(short_arms: list[tuple[str, dict]]) -> list[str]:
+    """The build summary's warning about networks whose arms are too short for the ego's start:
+    why, then per network where the ego starts instead."""
+    if not short_arms:
+        return []
+    lines = [f"warning: {short_arms[0][1]['reason']} (meta.json 'short_arms'):"]
+    for name, short in short_arms:
+        starts = sorted(short["ego_start_before_stop_m"].values())
+        span = f"{starts[0]:g}" + (f" to {starts[-1]:g}" if starts[-1] > starts[0] else "")
+        lines.append(f"  {name}: on {len(starts)} arm{'s' if len(starts) > 1 else ''} the ego "
+                     f"starts {span} m before the stop line")
+    return lines
 
 
 class _Skip(Exception):
@@ -294,7 +318,8 @@ def _build_one(
     _check_crop(info, crop_arms)
     if not info.conflicting_pairs():
         raise _Skip("no conflicting movement")
-    _checked_roadmap(net_xml, junction, jdir)
+    rm = _checked_roadmap(net_xml, junction, jdir)
+    short_arms = _short_arms(rm, crop_arms, ctx.arm_length_m)
 
     ids = osm_node_ids(junction)
     lonlat = _lonlat_of(ctx.data, ids)
@@ -333,6 +358,7 @@ def _build_one(
         "buildings": n_buildings,
         "occluders": "buffer",
         **({"beyond_extract_bounds": beyond} if beyond else {}),
+        **({"short_arms": short_arms} if short_arms else {}),
         "sumo_version": _sumo_version(),
         "package_version": __version__,
         "built_with": ctx.built_with,
@@ -354,6 +380,27 @@ def _checked_roadmap(net_xml: Path, junction: str, jdir: Path) -> RoadMap:
     if violation is not None:
         raise _Skip(f"invalid geometry: {violation}")
     return rm
+
+
+def _short_arms(rm: RoadMap, arms: list[CropArm], arm_length_m: float) -> dict | None:
+    """The arms whose incoming edge the arm length cut too short for the ego's start (SPEC §3:
+    its ``start_before_stop_m`` before the stop line, with the config's defaults): why, and where
+    the ego starts on each instead (m before the stop line); None when there is none."""
+    ego = EgoConfig()
+    starts = {}
+    for arm in arms:
+        moves = rm.edge_movements(arm.incoming_edge).values() if arm.incoming_edge else ()
+        if not (arm.incoming_cut and moves):
+            continue
+        before_m = min(m.stop_s - ego_start_front_s(m, ego) for m in moves)
+        if before_m < ego.start_before_stop_m - 1e-6:
+            starts[arm.incoming_edge] = round(before_m, 2)
+    if not starts:
+        return None
+    reason = (f"--arm-length {arm_length_m:g} cut arms shorter than the ego's start, "
+              f"{ego.start_before_stop_m:g} m before the stop line: there it starts "
+              f"{ego.start_min_after_arm_start_m:g} m after the arm's start instead")
+    return {"reason": reason, "ego_start_before_stop_m": dict(sorted(starts.items()))}
 
 
 def _arm_meta(info: NetInfo, arm: CropArm) -> dict:
@@ -430,7 +477,8 @@ def _buildings(ctx, box, jdir: Path, net_xml: Path) -> int:
 @dataclass
 class _Candidate:
     """A junction with three or more arms: the summary that counts it, its name in the skip list,
-    and (once screened and built) its arms, folder name and the reason it was skipped, if any."""
+    and (once screened and built) its arms, folder name, the reason it was skipped, if any, and
+    its meta.json 'short_arms', if any."""
 
     junction: str
     summary: ExtractSummary
@@ -438,6 +486,7 @@ class _Candidate:
     arms: list[Arm] = field(default_factory=list)
     name: str | None = None
     reason: str | None = None
+    short_arms: dict | None = None
 
 
 def _city_network(city: str, data: OsmData, work: Path, log: Callable[[str], None]) -> PlainNet:
@@ -517,9 +566,10 @@ def _try_build(
 ) -> str | None:
     """Crop and build one junction into stage; the reason it does not qualify, or None."""
     try:
-        _build_one(ctx, net, cand.junction, cand.arms, cand.name, work, stage)
+        meta = _build_one(ctx, net, cand.junction, cand.arms, cand.name, work, stage)
     except _Skip as skip:
         return str(skip)
+    cand.short_arms = meta.get("short_arms")
     return None
 
 
@@ -558,6 +608,8 @@ def _record(candidates: list[_Candidate]) -> None:
     for cand in candidates:
         if cand.reason is None:
             cand.summary.built.append(cand.name)
+            if cand.short_arms:
+                cand.summary.short_arms.append((cand.name, cand.short_arms))
         else:
             cand.summary.skipped.append((cand.label, cand.reason))
 

@@ -33,13 +33,15 @@ _NODE_TLS_ATTRS = ("tl", "tlType", "tlLayout", "controlledInner")
 
 @dataclass
 class CropArm:
-    """An arm of the cropped network: its edge ids and the node where it ends."""
+    """An arm of the cropped network: its edge ids, the node where it ends, and whether the arm
+    length cut its incoming edge (the road goes on beyond the crop)."""
 
     incoming_edge: str | None
     outgoing_edge: str | None
     bearing_deg: float
     end_nodes: list[str] = field(default_factory=list)
     ends_at_junction: bool = False
+    incoming_cut: bool = False
 
 
 def _edge_copy(net: PlainNet, edge_id: str, from_node: str, to_node: str, shape) -> ET.Element:
@@ -92,6 +94,7 @@ def make_crop(
             nid = end_node(arm.end_node_out, reached, line[-1], k, "")
             ca.end_nodes.append(nid)
             ca.ends_at_junction = reached and len(net.neighbours(arm.end_node_out)) >= 3
+            ca.incoming_cut = not reached
             edges.append(_edge_copy(net, seed.outgoing, junction, nid, line))
             edges.append(_edge_copy(net, seed.incoming, nid, junction, list(reversed(line))))
         else:
@@ -111,6 +114,7 @@ def make_crop(
                 if outgoing:
                     edges.append(_edge_copy(net, edge_id, junction, nid, line))
                 else:
+                    ca.incoming_cut = not reached
                     edges.append(_edge_copy(net, edge_id, nid, junction, list(reversed(line))))
         crop_arms.append(ca)
     inc = {a.incoming_edge for a in crop_arms if a.incoming_edge}
