@@ -10,6 +10,7 @@ from __future__ import annotations
 import functools
 import gzip
 import json
+import re
 import xml.etree.ElementTree as ET
 import zlib
 from dataclasses import dataclass, field
@@ -484,7 +485,10 @@ def geometry_violation(rm: RoadMap) -> str | None:
     different edges apart outside the junctions, a stop line before every conflict."""
     for check in (_lane_width_violation, _arm_violation, _lane_overlap_violation,
                   _stop_line_violation):
-        violation = check(rm)
+        try:
+            violation = check(rm)
+        except shapely.errors.GEOSException as exc:  # shapes GEOS cannot work with
+            return f"its shapes cannot be checked ({exc})"
         if violation is not None:
             return violation
     return None
@@ -513,12 +517,17 @@ def _arm_lanes(rm: RoadMap) -> list[tuple[Lane, bool]]:
 
 
 def _arm_violation(rm: RoadMap) -> str | None:
-    """An arm that does not really leave the junction: an incoming lane that does not end at
-    the junction's outline (its stop line) or an outgoing one that does not begin there, a lane
-    that runs inside the junction, or one whose far end is not well away from it."""
+    """A junction without a proper outline, or an arm that does not really leave it: an
+    incoming lane that does not end at the outline (its stop line) or an outgoing one that does
+    not begin there, a lane that runs inside the junction, or one whose far end is not well away
+    from it."""
     junction = rm.junction_shape
     if junction.is_empty or not junction.area > 0:
         return f"junction {rm.junction_id} has no outline"
+    if not junction.is_valid:  # netconvert's outline of odd geometry may cross itself
+        where = re.sub(r"-?\d+(\.\d+)?", lambda x: f"{float(x.group()):.2f}",
+                       shapely.is_valid_reason(junction))
+        return f"the outline of junction {rm.junction_id} is not a simple polygon ({where})"
     for lane, incoming in _arm_lanes(rm):
         kind = "incoming" if incoming else "outgoing"
         points = lane.path.points
