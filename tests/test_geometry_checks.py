@@ -54,10 +54,10 @@ def _plus(south: tuple[list[str], list[str]] | None = None,
 
 
 def _net(folder: Path, nodes: list[str], edges: list[str], connections: str = "",
-         lane_shapes: dict[str, str] | None = None) -> Path:
+         shapes: dict[str, str] | None = None) -> Path:
     """A network folder from plain XML through the real netconvert (meta.json: junction C);
-    `lane_shapes` then overwrite lanes' shapes in the built network (what netconvert would not
-    write itself)."""
+    `shapes` then overwrite the shapes of lanes or junctions (by id) in the built network: what
+    netconvert would not write itself."""
     folder.mkdir(parents=True)
     (folder / "n.nod.xml").write_text("<nodes>\n" + "\n".join(nodes) + "\n</nodes>\n")
     (folder / "n.edg.xml").write_text("<edges>\n" + "\n".join(edges) + "\n</edges>\n")
@@ -67,10 +67,10 @@ def _net(folder: Path, nodes: list[str], edges: list[str], connections: str = ""
                     "--offset.disable-normalization"], cwd=folder, check=True,
                    capture_output=True)
     text = (folder / "net.net.xml").read_text()
-    for lane_id, shape in (lane_shapes or {}).items():
-        text, n = re.subn(rf'(<lane id="{re.escape(lane_id)}" [^>]*shape=")[^"]*"',
-                          rf'\g<1>{shape}"', text)
-        assert n == 1, lane_id
+    for element_id, shape in (shapes or {}).items():
+        text, n = re.subn(rf'(<(?:lane|junction) id="{re.escape(element_id)}" [^>]*shape=")'
+                          rf'[^"]*"', rf'\g<1>{shape}"', text)
+        assert n == 1, element_id
     (folder / "net.net.xml.gz").write_bytes(gzip.compress(text.encode(), mtime=0))
     for name in ("n.nod.xml", "n.edg.xml", "n.con.xml", "net.net.xml"):
         (folder / name).unlink()
@@ -102,15 +102,22 @@ def wide_lane(tmp: Path) -> Path:
 
 
 def lane_short_of_junction(tmp: Path) -> Path:
-    return _net(tmp / "short", *_plus(), lane_shapes={"S2C_0": "1.60,-100.00 1.60,-20.00"})
+    return _net(tmp / "short", *_plus(), shapes={"S2C_0": "1.60,-100.00 1.60,-20.00"})
 
 
 def lane_away_from_junction(tmp: Path) -> Path:
-    return _net(tmp / "away", *_plus(), lane_shapes={"C2S_0": "-1.60,-20.00 -1.60,-100.00"})
+    return _net(tmp / "away", *_plus(), shapes={"C2S_0": "-1.60,-20.00 -1.60,-100.00"})
 
 
 def lane_into_junction(tmp: Path) -> Path:
-    return _net(tmp / "into", *_plus(), lane_shapes={"S2C_0": "1.60,-100.00 1.60,3.00"})
+    return _net(tmp / "into", *_plus(), shapes={"S2C_0": "1.60,-100.00 1.60,3.00"})
+
+
+def junction_crossing_itself(tmp: Path) -> Path:
+    """The junction's outline drawn as a bow tie (two of its corners swapped)."""
+    return _net(tmp / "bowtie", *_plus(), shapes={
+        "C": "-7.20,3.20 -3.20,7.20 3.20,7.20 7.20,3.20 7.20,-3.20 3.20,-7.20 -3.20,-7.20 "
+             "-7.20,-3.20 -7.20,3.20".replace("7.20,3.20 7.20,-3.20", "7.20,-3.20 7.20,3.20")})
 
 
 def arm_curling_back(tmp: Path) -> Path:
@@ -180,6 +187,9 @@ CASES = [
      r"outgoing lane C2S_0 begins 12\.80 m away from junction C"),
     ("lane runs into the junction", _run(lane_into_junction), 2,
      r"incoming lane S2C_0 runs 10\.\d\d m inside junction C"),
+    ("junction outline crosses itself", _run(junction_crossing_itself), 2,
+     r"bowtie: invalid geometry: the outline of junction C is not a simple polygon "
+     r"\(Self-intersection\[5\.97 0\.00\]\)"),
     ("arm curls back to the junction", _run(arm_curling_back), 2,
      r"incoming lane S2C_0 does not lead away from junction C: its far end is 6\.\d\d m"),
     ("conflict before the stop line", _run(conflict_before_stop_line), 2,
