@@ -294,7 +294,8 @@ def roadmap_of_net(net_path: Path, junction_id: str) -> RoadMap:
     """The road map of one SUMO network file around one junction, unchecked and without
     occluders (``networks build`` checks what netconvert made before it keeps it)."""
     return _build_roadmap(Path(net_path).parent, {"junction_id": junction_id},
-                          WorldConfig(occluders=Occluders.OSM), net_path=Path(net_path))
+                          WorldConfig(occluders=Occluders.OSM), net_path=Path(net_path),
+                          with_occluders=False)
 
 
 @cache(maxsize=8)
@@ -308,7 +309,7 @@ def cached_roadmap(folder: str | Path, world: WorldConfig) -> RoadMap:
 
 
 def _build_roadmap(folder: Path, meta: dict, world: WorldConfig,
-                   net_path: Path | None = None) -> RoadMap:
+                   net_path: Path | None = None, with_occluders: bool = True) -> RoadMap:
     net_path = net_path or folder / "net.net.xml.gz"
     net = _read_net(net_path)
     if not net.getEdges():
@@ -361,7 +362,9 @@ def _build_roadmap(folder: Path, meta: dict, world: WorldConfig,
     surface = unary_union([_lane_polygon(lane.path, lane.width_m) for lane in lanes.values()]
                           + nodes)
     bounds = box(xmin, ymin, xmax, ymax)
-    if world.occluders is Occluders.BUFFER:
+    if not with_occluders:
+        occluders = unary_union([])  # none: only the lanes are checked
+    elif world.occluders is Occluders.BUFFER:
         occluders = bounds.difference(surface.buffer(world.buffer_m))
     else:
         occluders = unary_union(read_buildings(folder / "buildings.poly.xml.gz"))
