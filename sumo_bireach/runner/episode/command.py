@@ -42,7 +42,7 @@ def resolve_target(target: str | Path, seed: int, index: int, config: Config,
             base = Config().merged(sc.config_overrides)
             config = load_config(config_file, tuple(config_sets), base=base)
         rm = load_roadmap(sc.network_path, config.world)
-        validate_scenario(sc, rm)
+        validate_scenario(sc, rm, config)
         return sc, rm, config
     if p.is_file():
         raise InputError(f"{p}: expected a network folder or a scenario .toml file")

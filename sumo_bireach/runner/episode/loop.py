@@ -197,7 +197,7 @@ def run_episode(rm: RoadMap, scenario: Scenario, planner_name: str, config: Conf
     wall0 = time.perf_counter()
     pio = _PlannerIO()
     try:
-        validate_scenario(scenario, rm)
+        validate_scenario(scenario, rm, config)
         cls = planner_factory or planner_class(planner_name)
         result = _run(rm, scenario, planner_name, cls, config, record, wall0, sumo_extra_args,
                       pio)
