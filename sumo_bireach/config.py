@@ -365,26 +365,29 @@ class Config:
     def write(self, path: Path) -> None:
         Path(path).write_text(self.to_toml())
 
-    def merged(self, overrides: dict[str, dict[str, Any]]) -> Config:
-        """A new config with ``{section: {key: value}}`` applied; unknown keys are rejected."""
+    def merged(self, *layers: dict[str, dict[str, Any]]) -> Config:
+        """A new config with each ``{section: {key: value}}`` layer applied in turn (a later one
+        wins); unknown keys are rejected, and each section is validated once, as a whole,
+        after every layer is in (so that the order of two related values does not matter)."""
         sections = {f.name: f for f in fields(self)}
-        new_sections = {}
-        for sec_name, values in overrides.items():
-            if sec_name not in sections:
-                raise ConfigError(f"config: unknown section {sec_name!r} "
-                                  f"(known: {', '.join(sections)})")
-            if not isinstance(values, dict):
-                raise ConfigError(f"config {sec_name}: must be a table of keys")
-            section = new_sections.get(sec_name, getattr(self, sec_name))
-            known = {sf.name: sf for sf in fields(section)}
-            kwargs = {}
-            for key, value in values.items():
-                if key not in known:
-                    raise ConfigError(f"config: unknown key {sec_name}.{key} "
-                                      f"(known: {', '.join(known)})")
-                kwargs[key] = _coerce(f"{sec_name}.{key}", getattr(section, key), value)
-            new_sections[sec_name] = replace(section, **kwargs)
-        return replace(self, **new_sections)
+        changes: dict[str, dict[str, Any]] = {}
+        for overrides in layers:
+            for sec_name, values in overrides.items():
+                if sec_name not in sections:
+                    raise ConfigError(f"config: unknown section {sec_name!r} "
+                                      f"(known: {', '.join(sections)})")
+                if not isinstance(values, dict):
+                    raise ConfigError(f"config {sec_name}: must be a table of keys")
+                section = getattr(self, sec_name)
+                known = {sf.name: sf for sf in fields(section)}
+                for key, value in values.items():
+                    if key not in known:
+                        raise ConfigError(f"config: unknown key {sec_name}.{key} "
+                                          f"(known: {', '.join(known)})")
+                    changes.setdefault(sec_name, {})[key] = _coerce(
+                        f"{sec_name}.{key}", getattr(section, key), value)
+        return replace(self, **{name: replace(getattr(self, name), **kwargs)
+                                for name, kwargs in changes.items()})
 
 
 def _coerce(key: str, default: Any, value: Any) -> Any:
@@ -432,21 +435,22 @@ def parse_set(item: str) -> tuple[str, str, Any]:
 
 def load_config(path: str | Path | None = None, sets: list[str] | tuple[str, ...] = (),
                 base: Config | None = None) -> Config:
-    """Defaults (or ``base``), then the TOML file (if any), then each ``--set`` in order."""
+    """Defaults (or ``base``), then the TOML file (if any), then each ``--set`` in order; the
+    result is validated as a whole (see :meth:`Config.merged`)."""
     cfg = base if base is not None else Config()
+    layers: list[dict[str, Any]] = []
     if path is not None:
         p = Path(path)
         if not p.is_file():
             raise ConfigError(f"config file not found: {p}")
         try:
-            data = tomllib.loads(p.read_text())
+            layers.append(tomllib.loads(p.read_text()))
         except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
             raise ConfigError(f"config file {p} is not valid TOML: {exc}") from None
-        cfg = cfg.merged(data)
     for item in sets:
         sec, key, value = parse_set(item)
-        cfg = cfg.merged({sec: {key: value}})
-    return cfg
+        layers.append({sec: {key: value}})
+    return cfg.merged(*layers)
 
 
 def config_from_dict(data: dict[str, dict[str, Any]]) -> Config:
