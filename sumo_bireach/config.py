@@ -63,6 +63,19 @@ class Clusterer(str, enum.Enum):
     SKLEARN = "sklearn"
 
 
+# Upper bounds where memory or time would explode (the defaults lie far inside them).
+# SUMO's clock counts whole milliseconds: it rounds a step to them, and a shorter one is no
+# step (s).
+STEP_MIN_S = 0.001
+# Steps of one episode (sim.timeout_s / sim.step_s; the default is 400): the episode's record and
+# the oracle's s-t search (a grid of steps x cells, one layer of states per step) grow with it;
+# measured at 10000 steps, an infeasible scenario's search takes about 30 s and 0.2 GB.
+EPISODE_STEPS_MAX = 10_000
+# Every vehicle's vType in SUMO has maxSpeed 60 (sim/session.py): SUMO refuses a faster
+# departure and caps a faster command (m/s).
+VEHICLE_SPEED_MAX_MPS = 60.0
+
+
 def _check(cond: bool, key: str, msg: str) -> None:
     if not cond:
         raise ConfigError(f"config {key}: {msg}")
@@ -82,6 +95,14 @@ def _nonneg(obj: Any, section: str, *names: str) -> None:
                f"must be a non-negative number, got {v!r}")
 
 
+def _at_most_vehicle_speed(obj: Any, section: str, name: str) -> None:
+    """A speed that SUMO must drive: at most :data:`VEHICLE_SPEED_MAX_MPS`."""
+    v = getattr(obj, name)
+    _check(v <= VEHICLE_SPEED_MAX_MPS, f"{section}.{name}",
+           f"must be at most {VEHICLE_SPEED_MAX_MPS:g} m/s (the vehicles' maxSpeed in SUMO), "
+           f"got {v:g}")
+
+
 @dataclass(frozen=True)
 class SimConfig:
     """The SUMO loop: step length, timeout, SUMO's own seed offset."""
@@ -92,6 +113,15 @@ class SimConfig:
     def __post_init__(self) -> None:
         _positive(self, "sim", "step_s", "timeout_s")
         _check(self.step_s <= 1.0, "sim.step_s", f"must be at most 1.0 s, got {self.step_s}")
+        step_ms = self.step_s * 1000.0
+        whole_ms = abs(step_ms - round(step_ms)) < 1e-6
+        _check(whole_ms and self.step_s >= STEP_MIN_S * (1 - 1e-9), "sim.step_s",
+               f"must be a whole number of milliseconds, at least {STEP_MIN_S:g} s (SUMO's clock "
+               f"counts milliseconds and would round it), got {self.step_s:g}")
+        steps = self.timeout_s / self.step_s
+        _check(steps <= EPISODE_STEPS_MAX * (1 + 1e-9), "sim.timeout_s",  # 40 / 0.004 passes
+               f"sim.timeout_s / sim.step_s must be at most {EPISODE_STEPS_MAX} steps per episode "
+               f"(a run and its oracle search hold every step), got {steps:.6g}")
 
 
 @dataclass(frozen=True)
@@ -116,6 +146,7 @@ class EgoConfig:
                f"must be negative, got {self.accel_min_mps2}")
         _check(self.start_speed_mps <= self.speed_max_mps, "ego.start_speed_mps",
                "must not exceed ego.speed_max_mps")
+        _at_most_vehicle_speed(self, "ego", "speed_max_mps")
 
 
 @dataclass(frozen=True)
@@ -142,6 +173,7 @@ class TrafficConfig:
         _positive(self, "traffic", "speed_min_mps", "speed_max_mps", "length_m", "width_m")
         _check(self.speed_min_mps <= self.speed_max_mps, "traffic.speed_min_mps",
                "must not exceed traffic.speed_max_mps")
+        _at_most_vehicle_speed(self, "traffic", "speed_max_mps")
         _nonneg(self, "traffic", "arrival_min_s", "arrival_max_s")
         _check(self.arrival_min_s <= self.arrival_max_s, "traffic.arrival_min_s",
                "must not exceed traffic.arrival_max_s")

@@ -1,7 +1,8 @@
 """Limits that are checked (issue "Hardening, round two"): each regression a test.
 
-The config is validated as a whole once every ``--set`` is in. Bad input is one line on stderr
-and exit 2, before anything runs or is written.
+The config is validated as a whole once every ``--set`` is in; the numbers whose memory or time
+would explode (steps of an episode, vehicle speeds) have documented bounds. Bad input is one
+line on stderr and exit 2, before anything runs or is written.
 """
 
 from __future__ import annotations
@@ -9,10 +10,13 @@ from __future__ import annotations
 import re
 
 import pytest
-from test_hardening import _cli, _one_line_exit_2
+from test_hardening import SYNTHETIC, _cli, _one_line_exit_2
 
 from sumo_bireach.config import Config, load_config
 from sumo_bireach.errors import ConfigError
+
+SWEEP = ("sweep", str(SYNTHETIC), "--out", "{tmp}/out", "--no-progress")
+RUN = ("run", str(SYNTHETIC), "--planner", "naive")
 
 # (argv with {tmp} for the test's folder, files to write there first, exit status, the pattern
 # of the one line on stderr (of stdout with 0))
@@ -29,6 +33,25 @@ CASES = {
     "count_min above count_max": (
         ("config", "--set", "traffic.count_max=9", "--set", "traffic.count_min=10"), {}, 2,
         r"config traffic\.count_min: must not exceed traffic\.count_max"),
+    "step of a nanosecond": (
+        (*RUN, "--set", "sim.step_s=1e-9"), {}, 2,
+        r"config sim\.step_s: must be a whole number of milliseconds, at least 0\.001 s"),
+    "step SUMO would round": (
+        (*RUN, "--set", "sim.step_s=0.1234"), {}, 2,
+        r"config sim\.step_s: must be a whole number of milliseconds.*got 0\.1234"),
+    "timeout of 1e12 s in a sweep": (
+        (*SWEEP, "--scenarios", "2", "--set", "sim.timeout_s=1e12"), {}, 2,
+        r"config sim\.timeout_s: sim\.timeout_s / sim\.step_s must be at most 10000 steps "
+        r"per episode .*got 1e\+13"),
+    "one step too many": (
+        (*RUN, "--set", "sim.step_s=0.004", "--set", "sim.timeout_s=40.004"), {}, 2,
+        r"sim\.timeout_s / sim\.step_s must be at most 10000 steps .*got 10001"),
+    "others faster than SUMO drives": (
+        (*RUN, "--set", "traffic.speed_max_mps=500"), {}, 2,
+        r"config traffic\.speed_max_mps: must be at most 60 m/s"),
+    "ego faster than SUMO drives": (
+        (*RUN, "--set", "ego.speed_max_mps=1e9"), {}, 2,
+        r"config ego\.speed_max_mps: must be at most 60 m/s"),
 }
 
 
@@ -65,3 +88,25 @@ def test_layers_are_validated_once_all_are_in(tmp_path):
         load_config(f)
     with pytest.raises(ConfigError, match=r"traffic\.count_min: must not exceed"):
         Config().merged({"traffic": {"count_min": 10}}, {"traffic": {"count_max": 9}})
+    f.write_text("[sim]\ntimeout_s = 2000.0\n")  # 20000 steps alone
+    assert load_config(f, ["sim.step_s=0.2"]).sim.timeout_s == 2000.0
+    with pytest.raises(ConfigError, match=r"sim\.timeout_s / sim\.step_s"):
+        load_config(f)
+
+
+@pytest.mark.unit
+def test_the_bounds_keep_the_defaults_and_their_edges():
+    assert Config().hash() == "1d4bef146eef"  # the hash of every committed result row
+    for sets in (["sim.step_s=0.001", "sim.timeout_s=10"], ["sim.step_s=0.004"],
+                 ["sim.step_s=1.0", "sim.timeout_s=10000"], ["sim.step_s=0.05"],
+                 ["ego.speed_max_mps=60", "ego.start_speed_mps=60"],
+                 ["traffic.speed_max_mps=60"]):
+        load_config(None, sets)
+    for sets, key in ((["sim.step_s=0.0005"], "sim.step_s"),
+                      (["sim.step_s=0.0015"], "sim.step_s"),
+                      (["sim.timeout_s=1000.1"], "sim.timeout_s"),
+                      (["ego.speed_max_mps=60.001"], "ego.speed_max_mps"),
+                      (["traffic.speed_max_mps=60.001"], "traffic.speed_max_mps")):
+        with pytest.raises(ConfigError, match=re.escape(key)):
+            load_config(None, sets)
+
