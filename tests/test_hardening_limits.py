@@ -1,19 +1,22 @@
 """Limits that are checked (issue "Hardening, round two"): each regression a test.
 
 The config is validated as a whole once every ``--set`` is in; the numbers whose memory or time
-would explode (steps of an episode, vehicle speeds) have documented bounds. Bad input is one
-line on stderr and exit 2, before anything runs or is written.
+would explode (steps of an episode, runs of a sweep, workers, task timeout, vehicle speeds) have
+documented bounds. Bad input is one line on stderr and exit 2, before anything runs or is
+written.
 """
 
 from __future__ import annotations
 
 import re
+from dataclasses import replace
 
 import pytest
 from test_hardening import SYNTHETIC, _cli, _one_line_exit_2
 
 from sumo_bireach.config import Config, load_config
 from sumo_bireach.errors import ConfigError
+from sumo_bireach.runner.sweep.sweep import NetworkRef, SweepRequest
 
 SWEEP = ("sweep", str(SYNTHETIC), "--out", "{tmp}/out", "--no-progress")
 RUN = ("run", str(SYNTHETIC), "--planner", "naive")
@@ -46,6 +49,16 @@ CASES = {
     "one step too many": (
         (*RUN, "--set", "sim.step_s=0.004", "--set", "sim.timeout_s=40.004"), {}, 2,
         r"sim\.timeout_s / sim\.step_s must be at most 10000 steps .*got 10001"),
+    "ten million scenarios": (
+        (*SWEEP, "--scenarios", "10000000"), {}, 2,
+        r"--scenarios 10000000: 1 network x 10000000 scenarios x \d+ planners is \d+ runs, "
+        r"more than the 1000000 of one sweep"),
+    "a thousand jobs": (
+        (*SWEEP, "--scenarios", "1", "--planners", "naive", "--jobs", "1000"), {}, 2,
+        r"--jobs 1000: at most \d+ worker processes on this machine \(4 per usable core"),
+    "task timeout beyond a week": (
+        (*SWEEP, "--scenarios", "1", "--task-timeout", "1e300"), {}, 2,
+        r"--task-timeout 1e\+300: at most 604800 s"),
     "others faster than SUMO drives": (
         (*RUN, "--set", "traffic.speed_max_mps=500"), {}, 2,
         r"config traffic\.speed_max_mps: must be at most 60 m/s"),
@@ -110,3 +123,26 @@ def test_the_bounds_keep_the_defaults_and_their_edges():
         with pytest.raises(ConfigError, match=re.escape(key)):
             load_config(None, sets)
 
+
+# --- the sweep's workers ----------------------------------------------------------------------
+
+
+@pytest.mark.unit
+def test_never_more_workers_than_runs(tmp_path):
+    request = SweepRequest((NetworkRef("synthetic", SYNTHETIC),), ("naive",), 2, 0, tmp_path,
+                           Config(), jobs=8)
+    for n_tasks, workers in ((2, 2), (8, 8), (100, 8)):
+        executor = request.new_executor(n_tasks)
+        try:
+            assert executor.jobs == workers
+        finally:
+            executor.close()  # never started: no process to stop
+    assert replace(request, jobs=None).workers(2) is None  # the executor's own default
+
+
+@pytest.mark.slow
+def test_a_sweep_of_one_run_says_one_job(tmp_path):
+    p = _cli("sweep", str(SYNTHETIC), "--scenarios", "1", "--planners", "naive", "--jobs", "4",
+             "--out", str(tmp_path / "o"), "--no-progress")
+    assert p.returncode == 0, p.stderr
+    assert re.search(r"runs/s, 1 job, local\)", p.stdout), p.stdout

@@ -49,6 +49,16 @@ CONFIG_TOML = "config.toml"
 PREVIOUS = "previous"
 LOCK_FILE = ".sweep.lock"
 _OWN_FILES = (RUNS_CSV, FEASIBILITY_CSV, SUMMARY_CSV, TABLE_MD, CONFIG_TOML, *REPORT_FIGURES)
+# Upper bounds of the request (the committed sweep is 44,400 runs, the paper's scale 444,000):
+# every run is a task the sweep holds and a row of runs.csv its report reads into memory
+# (about 0.25 + 2.6 kB), so a million runs already need about 3 GB.
+SWEEP_RUNS_MAX = 1_000_000
+# Worker processes per usable core, for workers on this machine: the runs are CPU-bound (more
+# only share the cores) and every worker holds its own SUMO and planners.
+JOBS_PER_CORE_MAX = 4
+# --task-timeout at most a week (s; 0: no limit): no run takes that long (the default is 600),
+# and a much larger value overflows the clock of the pool's waits (a traceback).
+TASK_TIMEOUT_MAX_S = 7 * 24 * 3600.0
 
 
 @dataclass(frozen=True)
@@ -84,10 +94,15 @@ class SweepRequest:
                         root_seed=self.root_seed, planner=p)
                 for n in self.networks for i in range(self.scenarios) for p in self.planners]
 
-    def new_executor(self):
-        """The executor this request describes (the caller closes it)."""
-        return make_executor(self.executor_kind, self.config, self.jobs, self.ray_address,
-                             self.task_timeout_s)
+    def workers(self, n_tasks: int) -> int | None:
+        """The workers for ``n_tasks`` (>= 1) runs: ``jobs``, but never more than the runs
+        (None: the executor's default)."""
+        return min(self.jobs, n_tasks) if self.jobs is not None else None
+
+    def new_executor(self, n_tasks: int):
+        """The executor this request describes for ``n_tasks`` runs (the caller closes it)."""
+        return make_executor(self.executor_kind, self.config, self.workers(n_tasks),
+                             self.ray_address, self.task_timeout_s)
 
 
 @dataclass
@@ -106,6 +121,7 @@ class SweepResult:
     error_rows: list[dict] = field(default_factory=list)
     cpu_s: dict[str, float] = field(default_factory=dict)
     sims: dict[str, int] = field(default_factory=dict)
+    jobs: int | None = None  # the workers this session's runs had (None: not known)
 
 
 def _network_name(folder: Path) -> str:
@@ -284,9 +300,13 @@ def run_sweep(networks: Sequence[NetworkRef], planners: Sequence[str], scenarios
         raise InputError(f"--seed must be non-negative, got {root_seed}")
     if jobs is not None and jobs < 1:
         raise InputError(f"--jobs must be at least 1, got {jobs}")
+    if executor_kind == "local" or ray_address is None:  # the workers run on this machine
+        _check_jobs(jobs)
+    _check_task_timeout(task_timeout_s)
     if not networks:
         raise InputError("no networks to sweep")
     planners = check_planners(planners)
+    _check_runs(len(networks), scenarios, len(planners))
     check_oracle(planners, config)
     out = Path(out)
     check_output_dir(out, "--out")
@@ -298,6 +318,33 @@ def run_sweep(networks: Sequence[NetworkRef], planners: Sequence[str], scenarios
         return _sweep(request, executor)
     finally:
         lock.close()
+
+
+def _check_jobs(jobs: int | None) -> None:
+    """Refuse more workers on this machine than :data:`JOBS_PER_CORE_MAX` per usable core."""
+    most = JOBS_PER_CORE_MAX * usable_cores()
+    if jobs is not None and jobs > most:
+        raise InputError(f"--jobs {jobs}: at most {most} worker processes on this machine "
+                         f"({JOBS_PER_CORE_MAX} per usable core: the runs are CPU-bound and "
+                         "every worker holds its own SUMO)")
+
+
+def _check_task_timeout(task_timeout_s: float | None) -> None:
+    """Refuse a --task-timeout (s) beyond :data:`TASK_TIMEOUT_MAX_S`."""
+    if task_timeout_s is not None and task_timeout_s > TASK_TIMEOUT_MAX_S:
+        raise InputError(f"--task-timeout {task_timeout_s:g}: at most {TASK_TIMEOUT_MAX_S:g} s "
+                         "(a week; 0: no limit)")
+
+
+def _check_runs(n_networks: int, scenarios: int, n_planners: int) -> None:
+    """Refuse a request of more than :data:`SWEEP_RUNS_MAX` runs, before any is built."""
+    runs = n_networks * scenarios * n_planners
+    if runs > SWEEP_RUNS_MAX:
+        raise InputError(
+            f"--scenarios {scenarios}: {n_networks} network{'s' if n_networks != 1 else ''} x "
+            f"{scenarios} scenarios x {n_planners} planner{'s' if n_planners != 1 else ''} "
+            f"is {runs} runs, more than the {SWEEP_RUNS_MAX} of one sweep (the sweep and its "
+            "report hold every run in memory)")
 
 
 def _sweep(request: SweepRequest, executor) -> SweepResult:
@@ -314,7 +361,7 @@ def _sweep(request: SweepRequest, executor) -> SweepResult:
     t0 = time.monotonic()
     owned = executor is None and bool(todo)
     if owned:
-        executor = request.new_executor()
+        executor = request.new_executor(len(todo))
     bar = None
     try:
         if todo:
@@ -352,7 +399,8 @@ def _sweep(request: SweepRequest, executor) -> SweepResult:
                        files=[out / RUNS_CSV, *([out / FEASIBILITY_CSV]
                                                  if (out / FEASIBILITY_CSV).is_file() else []),
                               summary_path, table_path, out / CONFIG_TOML],
-                       error_rows=errors, cpu_s=dict(cpu), sims=dict(sims))
+                       error_rows=errors, cpu_s=dict(cpu), sims=dict(sims),
+                       jobs=request.workers(len(todo)) if owned else None)
 
 
 def _feasibility_phase(out: Path, todo: list[RunTask], executor, progress: bool,
@@ -415,6 +463,8 @@ def sweep_command(paths: Sequence[str | Path], config: Config, *,
     res = run_sweep(networks, planners, scenarios, root_seed, out, config,
                     executor_kind=executor_kind, jobs=jobs, ray_address=ray_address,
                     force=force, progress=progress, task_timeout_s=task_timeout_s)
+    if res.jobs is not None:
+        jobs = res.jobs  # never more workers than runs
     where = (f"{jobs} job{'s' if jobs != 1 else ''}, local" if executor_kind == "local"
              else f"ray{' at ' + ray_address if ray_address else ''}")
     print(format_result(res, where))
