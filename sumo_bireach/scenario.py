@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -16,11 +17,18 @@ from typing import Any
 import numpy as np
 import tomli_w
 
-from .config import Config, tomllib
+from .config import VEHICLE_SPEED_MAX_MPS, Config, tomllib
 from .errors import InputError
 from .network import Movement, RoadMap
 
 SCENARIO_FORMAT = 1
+# Vehicle ids of a scenario file: characters SUMO accepts in ids and that need no quoting
+# anywhere (SUMO refuses spaces, quotes and |;,!<>&*? in a vehicle id).
+VEHICLE_ID = re.compile(r"[A-Za-z0-9_.:-]+")
+VEHICLE_ID_TEXT = "letters, digits and _ . : -"
+# How far an other's front may be from its stop line at its arrival_s (m): the file's numbers
+# are rounded to 6 decimals.
+ARRIVAL_TOLERANCE_M = 1e-3
 
 
 @dataclass(frozen=True)
@@ -205,14 +213,31 @@ class _Fields:
                                   f"got {v!r}")
         return float(v)
 
+    def speed(self, key: str) -> float:
+        """A speed SUMO can drive (m/s): positive, at most :data:`VEHICLE_SPEED_MAX_MPS`."""
+        v = self.number(key, positive=True)
+        if v > VEHICLE_SPEED_MAX_MPS:
+            raise self.error(key, f"must be in (0, {VEHICLE_SPEED_MAX_MPS:g}] m/s (the "
+                                  f"vehicles' maxSpeed in SUMO), got {v!r}")
+        return v
+
+    def vehicle_id(self, key: str) -> str:
+        """A vehicle id of :data:`VEHICLE_ID_TEXT` only."""
+        v = self.text(key)
+        if not VEHICLE_ID.fullmatch(v):
+            raise self.error(key, f"must be {VEHICLE_ID_TEXT} only (SUMO-safe), got {v!r}")
+        return v
+
 
 def read_scenario(path: str | Path) -> Scenario:
     """A scenario from its TOML file; ``network_path`` is relative to the file's folder.
 
     Read strictly, like the config: unknown keys and tables are refused, numbers must be numbers
-    (not booleans), integers integers, speeds positive, times and positions non-negative and
-    finite, vehicle ids unique; the error names the field. Whether the movements exist and the
-    positions lie on them is checked against the network (:func:`validate_scenario`).
+    (not booleans), integers integers, speeds positive (the others' at most
+    :data:`VEHICLE_SPEED_MAX_MPS`), times and positions non-negative and finite, vehicle ids
+    unique and SUMO-safe; the error names the field. Whether the movements exist, the positions
+    lie on them, the arrivals agree with the starts and the ego's speed with the run's config is
+    checked against the network (:func:`validate_scenario_file`).
     """
     p = Path(path)
     if not p.is_file():
@@ -239,8 +264,8 @@ def read_scenario(path: str | Path) -> Scenario:
     others = []
     for k, o in enumerate(raw_others):
         f = _Fields(p, o, f"others[{k}]", _OTHER_KEYS, _OTHER_KEYS - {"arrival_s"})
-        others.append(OtherSpec(f.text("id"), f.text("movement"),
-                                f.number("speed_mps", positive=True), f.number("depart_s"),
+        others.append(OtherSpec(f.vehicle_id("id"), f.text("movement"),
+                                f.speed("speed_mps"), f.number("depart_s"),
                                 f.number("depart_front_s_m"),
                                 f.number("arrival_s", default=0.0) if "arrival_s" in o
                                 else math.nan))
@@ -277,3 +302,25 @@ def validate_scenario(sc: Scenario, rm: RoadMap) -> None:
         if not 0.0 <= o.depart_front_s_m <= mv.length + 1e-6:
             raise InputError(f"scenario: others[{k}].depart_front_s_m = {o.depart_front_s_m:g} "
                              f"is not on movement {o.movement_id} (0 to {mv.length:.2f} m)")
+
+
+def validate_scenario_file(sc: Scenario, rm: RoadMap, config: Config) -> None:
+    """A scenario read from a file, against its network and the run's resolved config: what
+    :func:`validate_scenario` checks, the ego's speed within [0, ego.speed_max_mps], and every
+    ``arrival_s`` given where the other's start and speed put its front at its stop line."""
+    validate_scenario(sc, rm)
+    v_max = config.ego.speed_max_mps
+    if not sc.ego.speed_mps <= v_max:
+        raise InputError(f"scenario: ego.speed_mps = {sc.ego.speed_mps:g} is not in "
+                         f"[0, {v_max:g}] m/s (0 to ego.speed_max_mps)")
+    for k, o in enumerate(sc.others):
+        if math.isnan(o.arrival_s):
+            continue  # not given
+        stop_s = rm.movements[o.movement_id].stop_s
+        implied_s = o.depart_s + (stop_s - o.depart_front_s_m) / o.speed_mps
+        miss_m = abs(o.depart_front_s_m + o.speed_mps * (o.arrival_s - o.depart_s) - stop_s)
+        if miss_m > ARRIVAL_TOLERANCE_M:
+            raise InputError(
+                f"scenario: others[{k}].arrival_s = {o.arrival_s:g} must be {implied_s:.6f} s, "
+                f"when its depart_s, depart_front_s_m and speed_mps bring its front to the stop "
+                f"line at {stop_s:.2f} m (within {ARRIVAL_TOLERANCE_M * 1e3:g} mm)")

@@ -2,27 +2,55 @@
 
 The config is validated as a whole once every ``--set`` is in; the numbers whose memory or time
 would explode (steps of an episode, runs of a sweep, workers, task timeout, vehicle speeds) have
-documented bounds. Bad input is one line on stderr and exit 2, before anything runs or is
-written.
+documented bounds; scenario files keep their speeds, ids and arrivals to what SUMO and their own
+starts allow. Bad input is one line on stderr and exit 2, before anything runs or is written.
 """
 
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from dataclasses import replace
+from pathlib import Path
 
 import pytest
-from test_hardening import SYNTHETIC, _cli, _one_line_exit_2
+from test_hardening import ROOT, SYNTHETIC, _cli, _one_line_exit_2, _scenario_text
 
 from sumo_bireach.config import Config, load_config
-from sumo_bireach.errors import ConfigError
+from sumo_bireach.errors import ConfigError, InputError
+from sumo_bireach.network import load_roadmap
 from sumo_bireach.runner.sweep.sweep import NetworkRef, SweepRequest
+from sumo_bireach.scenario import generate_scenario, read_scenario, validate_scenario_file
+
+ORZECHOWSKI = (ROOT / "scenarios" / "networks" / "orzechowski").resolve()
+
+
+def _other(key: str, value: str) -> Callable[[str], str]:
+    """An edit of the first other vehicle's ``key`` in a scenario file."""
+    return lambda t: re.sub(rf"(\[\[others\]\][^\[]*?\n{key} = )[^\n]+", rf"\g<1>{value}", t,
+                            count=1, flags=re.S)
+
+
+def _ego(key: str, value: str) -> Callable[[str], str]:
+    """An edit of the ego's ``key`` in a scenario file."""
+    return lambda t: re.sub(rf"(\[ego\][^\[]*?\n{key} = )[^\n]+", rf"\g<1>{value}", t, count=1,
+                            flags=re.S)
+
+
+def _scenario_file(path: Path, edit: Callable[[str], str]) -> Path:
+    """The committed Baseline-1 scenario 2, edited, with its network path made absolute."""
+    text = edit(_scenario_text())
+    assert text != _scenario_text(), "the edit changed nothing"
+    path.write_text(re.sub(r'network_path = "[^"]*"', f'network_path = "{ORZECHOWSKI}"', text))
+    return path
+
 
 SWEEP = ("sweep", str(SYNTHETIC), "--out", "{tmp}/out", "--no-progress")
 RUN = ("run", str(SYNTHETIC), "--planner", "naive")
+SC = "{tmp}/sc.toml"
 
-# (argv with {tmp} for the test's folder, files to write there first, exit status, the pattern
-# of the one line on stderr (of stdout with 0))
+# (argv with {tmp} for the test's folder, files to write there first (text, or an edit of the
+# committed scenario), exit status, the pattern of the one line on stderr (of stdout with 0))
 CASES = {
     "set count_min then count_max": (
         ("config", "--set", "traffic.count_min=10", "--set", "traffic.count_max=10"), {}, 0,
@@ -65,6 +93,23 @@ CASES = {
     "ego faster than SUMO drives": (
         (*RUN, "--set", "ego.speed_max_mps=1e9"), {}, 2,
         r"config ego\.speed_max_mps: must be at most 60 m/s"),
+    "scenario: other at 500 m/s": (
+        ("run", SC), {"sc.toml": _other("speed_mps", "500.0")}, 2,
+        r"sc\.toml: others\[0\]\.speed_mps: must be in \(0, 60\] m/s .*got 500\.0"),
+    "scenario: ego at 1e9 m/s": (
+        ("run", SC), {"sc.toml": _ego("speed_mps", "1e9")}, 2,
+        r"ego\.speed_mps = 1e\+09 is not in \[0, 12\] m/s"),
+    "scenario: id with a space": (
+        ("run", SC), {"sc.toml": _other("id", '"o 0"')}, 2,
+        r"others\[0\]\.id: must be letters, digits and _ \. : - only .*got 'o 0'"),
+    "scenario: id with a quote": (
+        ("run", SC), {"sc.toml": _other("id", "\"o'0\"")}, 2, r"others\[0\]\.id: must be"),
+    "scenario: arrival_s its start does not imply": (
+        ("run", SC), {"sc.toml": _other("arrival_s", "1.5")}, 2,
+        r"others\[0\]\.arrival_s = 1\.5 must be 3\.888889 s"),
+    "scenario: its own config's speed": (
+        ("run", SC), {"sc.toml": lambda t: t + "\n[config.traffic]\nspeed_max_mps = 61.0\n"}, 2,
+        r"sc\.toml: \[config\] config traffic\.speed_max_mps: must be at most 60 m/s"),
 }
 
 
@@ -72,7 +117,10 @@ CASES = {
 @pytest.mark.parametrize("argv, files, rc, pattern", CASES.values(), ids=CASES.keys())
 def test_limits_are_checked(tmp_path, argv, files, rc, pattern):
     for name, content in files.items():
-        (tmp_path / name).write_text(content)
+        if callable(content):
+            _scenario_file(tmp_path / name, content)
+        else:
+            (tmp_path / name).write_text(content)
     before = sorted(p.name for p in tmp_path.rglob("*"))
     p = _cli(*(a.replace("{tmp}", str(tmp_path)) for a in argv))
     if rc == 0:
@@ -146,3 +194,46 @@ def test_a_sweep_of_one_run_says_one_job(tmp_path):
              "--out", str(tmp_path / "o"), "--no-progress")
     assert p.returncode == 0, p.stderr
     assert re.search(r"runs/s, 1 job, local\)", p.stdout), p.stdout
+
+
+# --- scenario files ---------------------------------------------------------------------------
+
+
+@pytest.mark.unit
+def test_a_scenario_files_ego_speed_follows_the_runs_config(tmp_path):
+    path = _scenario_file(tmp_path / "fast.toml", _ego("speed_mps", "13.0"))
+    sc = read_scenario(path)
+    rm = load_roadmap(sc.network_path, Config().merged(sc.config_overrides).world)
+    with pytest.raises(InputError, match=r"ego\.speed_mps = 13 is not in \[0, 12\] m/s"):
+        validate_scenario_file(sc, rm, Config())
+    validate_scenario_file(sc, rm, load_config(None, ["ego.speed_max_mps=15"]))
+    # an other at exactly SUMO's maxSpeed is read; without an arrival_s there is none to check
+    at_max = read_scenario(_scenario_file(tmp_path / "max.toml", lambda t: re.sub(
+        r"\narrival_s = [^\n]+", "", _other("speed_mps", "60.0")(t))))
+    assert at_max.others[0].speed_mps == 60.0
+    validate_scenario_file(at_max, rm, Config())
+
+
+@pytest.mark.slow
+def test_every_scenario_the_tool_makes_passes_the_file_checks(tmp_path):
+    """No false refusal: scenarios of every committed network (arms too short for an upstream
+    start included: those depart later), and one written and read back."""
+    cfg = Config()
+    nets = sorted(p.parent for p in (ROOT / "networks").glob("*/meta.json"))
+    assert len(nets) >= 74
+    later = 0
+    for net in nets:
+        rm = load_roadmap(net, cfg.world)
+        for i in range(20):
+            sc = generate_scenario(rm, 3, i, cfg)
+            validate_scenario_file(sc, rm, cfg)
+            later += sum(o.depart_s > 0 for o in sc.others)
+    assert later > 0
+    sc.write(tmp_path / "sc.toml")
+    back = read_scenario(tmp_path / "sc.toml")
+    validate_scenario_file(back, load_roadmap(back.network_path, cfg.world), cfg)
+    assert back.others == sc.others
+    for committed in sorted((ROOT / "scenarios").glob("*.toml")):
+        s = read_scenario(committed)
+        c = Config().merged(s.config_overrides)
+        validate_scenario_file(s, load_roadmap(s.network_path, c.world), c)

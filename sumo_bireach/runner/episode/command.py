@@ -18,7 +18,7 @@ from ...network import RoadMap, load_roadmap
 from ...outputs import check_output_dir, check_output_file
 from ...planners.registry import planner_class
 from ...records import TRACE_COLUMNS
-from ...scenario import Scenario, generate_scenario, read_scenario, validate_scenario
+from ...scenario import Scenario, generate_scenario, read_scenario, validate_scenario_file
 from ...sim.export import FCD_FILE, export_sumo, fcd_args
 from .explain import write_explain
 from .loop import EpisodeResult, run_episode
@@ -42,7 +42,7 @@ def resolve_target(target: str | Path, seed: int, index: int, config: Config,
             base = Config().merged(sc.config_overrides)
             config = load_config(config_file, tuple(config_sets), base=base)
         rm = load_roadmap(sc.network_path, config.world)
-        validate_scenario(sc, rm)
+        validate_scenario_file(sc, rm, config)
         return sc, rm, config
     if p.is_file():
         raise InputError(f"{p}: expected a network folder or a scenario .toml file")
