@@ -94,6 +94,28 @@ class RunsTable:
         return HEADER + "".join(self.lines[k] for k in sorted(self.lines))
 
 
+# The values the readers of runs.csv count and average (the report, a resumed sweep): each
+# cell must be one of these, or a number (or empty).
+_CHOICES = {"outcome": OUTCOMES, "feasible": ("", "true", "false"),
+            "collision_other_observed": ("", "true", "false")}
+_NUMBERS = ("time_to_goal_s", "terminal_speed_mps", "max_decel_mps2", "abrupt_brakes",
+            "planner_mean_ms")
+
+
+def _bad_cell(column: str, value: str) -> str | None:
+    """What is wrong with one counted cell (None: nothing)."""
+    if column in _CHOICES:
+        return None if value in _CHOICES[column] else (
+            f"one of {', '.join(c or '(empty)' for c in _CHOICES[column])}")
+    if value == "":
+        return None
+    try:
+        float(value)
+    except ValueError:
+        return "a number"
+    return None
+
+
 def _parse(line: str) -> dict[str, str]:
     values = next(csv.reader([line]))
     return dict(zip(RESULT_COLUMNS, values, strict=True))
@@ -103,7 +125,9 @@ def read_runs(path: Path, repair: bool = False) -> RunsTable:
     """Read a runs.csv; an incomplete last line is ignored (and cut off when ``repair``).
 
     Raises:
-        InputError: the header is not this version's columns, or a complete line is malformed.
+        InputError: the header is not this version's columns, or a complete line is malformed
+            or holds a value its readers cannot count (e.g. an outcome ``GOAL``), naming the
+            file, the line and the value.
     """
     path = Path(path)
     data = path.read_bytes()
@@ -138,6 +162,10 @@ def read_runs(path: Path, repair: bool = False) -> RunsTable:
             key = row_key(row)
         except ValueError:
             raise InputError(f"{path}:{lineno}: scenario_index is not an integer") from None
+        for col in (*_CHOICES, *_NUMBERS):
+            want = _bad_cell(col, row[col])
+            if want is not None:
+                raise InputError(f"{path}:{lineno}: {col} {row[col]!r} is not {want}")
         if key in table.lines:  # a retried error row: the later line replaces it
             table.duplicates += 1
             del table.lines[key]

@@ -320,3 +320,22 @@ def test_bench_shows_a_raising_planner_in_its_row_and_exits_1(monkeypatch):
     assert len(naive) == 2 and all("error" not in ln for ln in naive)  # still timed
     assert len(raising) == 2 and all(ln.endswith("error: RuntimeError: planted failure")
                                      for ln in raising)
+
+
+@pytest.mark.slow
+def test_a_resumed_sweep_refuses_a_row_it_cannot_count(tmp_path):
+    """A runs.csv holding an outcome ``GOAL`` (hand-edited, or another tool's) is refused by the
+    resuming sweep, naming the file, the line and the value; before, the sweep counted that
+    run as done and reported it as safe."""
+    out = tmp_path / "o"
+    argv = ["sweep", NET, "--scenarios", "2", "--planners", "naive", "--jobs", "1",
+            "--out", str(out), "--no-progress"]
+    assert cli_main(argv) == 0
+    lines = (out / "runs.csv").read_text().splitlines(keepends=True)
+    lines[2] = _edit_cell(lines[2], "outcome", "GOAL")
+    (out / "runs.csv").write_text("".join(lines))
+    before = _tree(out)
+    p = _cli(*argv)
+    _one_line(p, 2, r"o/runs\.csv:3: outcome 'GOAL' is not one of goal, collision, timeout, "
+                    r"error")
+    assert _tree(out) == before

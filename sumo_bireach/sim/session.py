@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
-from ..config import Config, TrafficModel
+from ..config import VEHICLE_SPEED_MAX_MPS, Config, TrafficModel
 from ..errors import SumoError
 from ..network import RoadMap
 from ..scenario import Scenario
@@ -65,7 +65,8 @@ def routes_xml(scenario: Scenario, rm: RoadMap, config: Config) -> str:
         dyn = (SUMO_DRIVER if reacting and vt == "other_type" else
                'minGap="0" accel="20" decel="20" emergencyDecel="50"')
         lines.append(f'  <vType id="{vt}" length="{length:.3f}" width="{width:.3f}" {dyn} '
-                     f'sigma="0" speedFactor="{SPEED_FACTOR:g}" speedDev="0" maxSpeed="60" '
+                     f'sigma="0" speedFactor="{SPEED_FACTOR:g}" speedDev="0" '
+                     f'maxSpeed="{VEHICLE_SPEED_MAX_MPS:g}" '
                      'vClass="passenger"/>')
     entries = [(EGO_ID, "ego_type", scenario.ego.movement_id, 0.0, scenario.ego.start_front_s_m,
                 scenario.ego.speed_mps)]

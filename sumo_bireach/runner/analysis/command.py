@@ -3,8 +3,6 @@ runs.csv.gz), with the paired comparisons asked for."""
 
 from __future__ import annotations
 
-import csv
-import gzip
 import json
 import math
 from collections.abc import Sequence
@@ -12,7 +10,7 @@ from pathlib import Path
 
 from ...errors import InputError
 from ...outputs import check_output_dir
-from ...records import OUTCOMES, RESULT_COLUMNS, RUNS_CSV, read_rows
+from ...records import RUNS_CSV, read_rows
 from .figures import REPORT_FIGURES, draw_report_figures
 from .report import (
     SUMMARY_CSV,
@@ -24,12 +22,6 @@ from .report import (
     write_reports,
 )
 
-# The values the report counts and averages: each cell must be one of these, or a number.
-_CHOICES = {"outcome": OUTCOMES, "feasible": ("", "true", "false"),
-            "collision_other_observed": ("", "true", "false")}
-_NUMBERS = ("time_to_goal_s", "terminal_speed_mps", "max_decel_mps2", "abrupt_brakes",
-            "planner_mean_ms")
-
 
 def find_runs(results: Path) -> Path:
     """The runs file of a results folder: runs.csv, or its compressed form runs.csv.gz."""
@@ -40,41 +32,6 @@ def find_runs(results: Path) -> Path:
     if results.is_file():
         return results
     raise InputError(f"no runs.csv (or runs.csv.gz) found in {results}")
-
-
-def _bad_cell(column: str, value: str) -> str | None:
-    """What is wrong with one cell that the report reads (None: nothing)."""
-    if column in _CHOICES:
-        return None if value in _CHOICES[column] else (
-            f"one of {', '.join(c or '(empty)' for c in _CHOICES[column])}")
-    if value == "":
-        return None
-    try:
-        float(value)
-    except ValueError:
-        return "a number"
-    return None
-
-
-def check_values(runs_path: Path) -> None:
-    """Refuse a runs file whose outcomes, verdicts or numbers the report cannot count (e.g. an
-    outcome ``GOAL``), before anything is written, naming the file, the line and the value.
-
-    Call it after :func:`~sumo_bireach.records.read_rows`, which checks the columns.
-    """
-    data = Path(runs_path).read_bytes()
-    if runs_path.suffix == ".gz":
-        data = gzip.decompress(data)
-    text = data.decode("utf-8", errors="replace")
-    lines = text.splitlines()[1:]
-    index = {c: RESULT_COLUMNS.index(c) for c in (*_CHOICES, *_NUMBERS)}
-    for lineno, values in enumerate(csv.reader(lines), start=2):
-        if len(values) != len(RESULT_COLUMNS):
-            continue  # a torn last line: read_rows drops it too
-        for col, i in index.items():
-            want = _bad_cell(col, values[i])
-            if want is not None:
-                raise InputError(f"{runs_path}:{lineno}: {col} {values[i]!r} is not {want}")
 
 
 def check_out(runs_path: Path, out: Path) -> None:
@@ -119,7 +76,6 @@ def report_command(results: Path, *, out: Path | None = None,
     rows = read_rows(runs_path)
     if not rows:
         raise InputError(f"{runs_path}: no runs")
-    check_values(runs_path)
     planners = {r["planner"] for r in rows}
     pairs = _pairs_arg(compare_pairs, planners)
     summary_path, table_path, table = write_reports(rows, out)
