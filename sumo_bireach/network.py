@@ -89,6 +89,12 @@ class Movement:
     def length(self) -> float:
         return self.path.length
 
+    def corridor(self, width_m: float) -> shapely.Geometry:
+        """The strip a vehicle ``width_m`` wide sweeps along the path (flat ends): what the
+        conflict zones and the ego-start check test footprints against."""
+        return shapely.buffer(shapely.linestrings(self.path.points), width_m / 2.0,
+                              cap_style="flat")
+
     @functools.cached_property
     def _sumo_table(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         if not self.sumo_offsets:

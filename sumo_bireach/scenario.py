@@ -147,8 +147,7 @@ def ego_start_front_s(m: Movement, ego: EgoConfig) -> float:
 def _corridors(rm: RoadMap, width_m: float) -> tuple[tuple[str, str, shapely.Geometry], ...]:
     """Every movement's corridor (its path widened to ``width_m``, flat ends), with the edge it
     comes from and its id, in id order."""
-    return tuple((m.from_edge, mid, shapely.buffer(shapely.linestrings(m.path.points),
-                                                   width_m / 2.0, cap_style="flat"))
+    return tuple((m.from_edge, mid, m.corridor(width_m))
                  for mid, m in sorted(rm.movements.items()))
 
 

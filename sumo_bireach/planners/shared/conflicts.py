@@ -67,15 +67,13 @@ def _zones(rm: RoadMap, route_id: str, le: float, we: float, lo: float, wo: floa
            ) -> tuple[ConflictZone, ...]:
     route = rm.movements[route_id]
     ego_fp = _footprints(rm, route_id, le, we)
-    ego_corridor = shapely.buffer(shapely.linestrings(route.path.points), we / 2.0,
-                                  cap_style="flat")
+    ego_corridor = route.corridor(we)
     zones = []
     for mid in sorted(rm.movements):
         other = rm.movements[mid]
         if other.from_edge == route.from_edge:
             continue
-        corridor = shapely.buffer(shapely.linestrings(other.path.points), wo / 2.0,
-                                  cap_style="flat")
+        corridor = other.corridor(wo)
         if not shapely.intersects(shapely.buffer(corridor, le), ego_corridor):
             continue
         mask = ego_fp.overlap_mask(corridor)
