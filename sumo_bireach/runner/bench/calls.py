@@ -43,7 +43,7 @@ from ...planners.shared.conflicts import zones_for_route
 from ...planners.shared.lane_visibility import path_visibility
 
 LIGHT_RANGE_M = 1000.0  # the light case sees the whole map: no lane is hidden or out of range
-from ...scenario import EgoSpec, Scenario
+from ...scenario import EgoSpec, Scenario, ego_start_front_s
 from ..episode.loop import run_episode
 
 NETWORKS_ROOT = Path("networks")
@@ -85,10 +85,7 @@ def _busiest_route(rm: RoadMap, cfg: Config) -> Movement:
 def record_case(name: str, rm: RoadMap, cfg: Config) -> BenchCase:
     """Drive the ego alone with ``naive`` and keep the observation near the stop line."""
     route = _busiest_route(rm, cfg)
-    start = route.stop_s - cfg.ego.start_before_stop_m  # as in generate_scenario
-    if start < cfg.ego.start_min_after_arm_start_m:
-        start = min(cfg.ego.start_min_after_arm_start_m, route.stop_s)
-    start = max(start, cfg.ego.length_m)
+    start = ego_start_front_s(route, cfg.ego)  # as in generate_scenario
     goal = min(route.exit_s + cfg.ego.goal_after_junction_m, route.length)
     sc = Scenario(network=rm.name, network_path=str(rm.folder), root_seed=0, index=0,
                   ego=EgoSpec(route.movement_id, float(start), cfg.ego.start_speed_mps,
