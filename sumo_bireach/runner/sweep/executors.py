@@ -147,10 +147,19 @@ def execute(task: Task, config: Config) -> TaskResult:
     return TaskResult(task, row, time.process_time() - cpu0)
 
 
-def _checked_timeout(task_timeout_s: float | None) -> float | None:
-    """A task timeout (s) as given (None: no limit); InputError when it is not positive."""
+# --task-timeout at most a week (s; 0: no limit): no run takes that long (the default is 600),
+# and a much larger value overflows the clock of the pool's waits (a traceback).
+TASK_TIMEOUT_MAX_S = 7 * 24 * 3600.0
+
+
+def checked_timeout(task_timeout_s: float | None) -> float | None:
+    """A task timeout (s) as given (None: no limit); InputError when it is not positive or
+    beyond :data:`TASK_TIMEOUT_MAX_S`."""
     if task_timeout_s is not None and not task_timeout_s > 0:
         raise InputError(f"--task-timeout must be positive, got {task_timeout_s}")
+    if task_timeout_s is not None and task_timeout_s > TASK_TIMEOUT_MAX_S:
+        raise InputError(f"--task-timeout {task_timeout_s:g}: at most {TASK_TIMEOUT_MAX_S:g} s "
+                         "(a week; 0: no limit)")
     return task_timeout_s
 
 
@@ -264,7 +273,7 @@ class LocalExecutor:
         if jobs < 1:
             raise InputError(f"--jobs must be at least 1, got {jobs}")
         self.config, self.jobs = config, jobs
-        self.task_timeout_s = _checked_timeout(task_timeout_s)
+        self.task_timeout_s = checked_timeout(task_timeout_s)
         self._ctx = multiprocessing.get_context("spawn")
         self._workers: list[_Worker] = []
         self._tmp_root: str | None = None
@@ -431,7 +440,7 @@ class RayExecutor:
 
     def __init__(self, config: Config, jobs: int | None = None, address: str | None = None,
                  task_timeout_s: float | None = None) -> None:
-        self.task_timeout_s = _checked_timeout(task_timeout_s)
+        self.task_timeout_s = checked_timeout(task_timeout_s)
         try:
             import ray
         except ImportError:

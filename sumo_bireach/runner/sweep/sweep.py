@@ -41,7 +41,14 @@ from ..episode.feasibility import (
     format_feasibility,
     read_feasibility,
 )
-from .executors import FeasibilityTask, RunTask, make_executor, resolve_planner, usable_cores
+from .executors import (
+    FeasibilityTask,
+    RunTask,
+    checked_timeout,
+    make_executor,
+    resolve_planner,
+    usable_cores,
+)
 from .journal import RunsJournal, finalize_runs
 from .progress import Progress, format_duration
 
@@ -57,9 +64,6 @@ SWEEP_RUNS_MAX = 1_000_000
 # Worker processes per usable core, for workers on this machine: the runs are CPU-bound (more
 # only share the cores) and every worker holds its own SUMO and planners.
 JOBS_PER_CORE_MAX = 4
-# --task-timeout at most a week (s; 0: no limit): no run takes that long (the default is 600),
-# and a much larger value overflows the clock of the pool's waits (a traceback).
-TASK_TIMEOUT_MAX_S = 7 * 24 * 3600.0
 
 
 @dataclass(frozen=True)
@@ -88,6 +92,11 @@ class SweepRequest:
     force: bool = False  # start over when ``out`` holds another sweep's results
     progress: bool = True  # draw progress bars on stderr
     task_timeout_s: float | None = None
+
+    @property
+    def n_runs(self) -> int:
+        """How many runs the request holds (``len(self.tasks())``, without building them)."""
+        return len(self.networks) * self.scenarios * len(self.planners)
 
     def tasks(self) -> list[RunTask]:
         """Every run of the request, by network, scenario index, then planner."""
@@ -303,7 +312,7 @@ def run_sweep(networks: Sequence[NetworkRef], planners: Sequence[str], scenarios
         raise InputError(f"--jobs must be at least 1, got {jobs}")
     if executor_kind == "local" or ray_address is None:  # the workers run on this machine
         _check_jobs(jobs)
-    _check_task_timeout(task_timeout_s)
+    checked_timeout(task_timeout_s)
     if not networks:
         raise InputError("no networks to sweep")
     planners = check_planners(planners)
@@ -316,7 +325,7 @@ def run_sweep(networks: Sequence[NetworkRef], planners: Sequence[str], scenarios
                            force=force, progress=progress, task_timeout_s=task_timeout_s)
     owned = executor is None
     if owned:  # first: an executor that cannot run (no Ray, no cluster) leaves nothing behind
-        executor = request.new_executor(len(request.tasks()))
+        executor = request.new_executor(request.n_runs)
     try:
         lock = lock_results(out)
         try:
@@ -335,13 +344,6 @@ def _check_jobs(jobs: int | None) -> None:
         raise InputError(f"--jobs {jobs}: at most {most} worker processes on this machine "
                          f"({JOBS_PER_CORE_MAX} per usable core: the runs are CPU-bound and "
                          "every worker holds its own SUMO)")
-
-
-def _check_task_timeout(task_timeout_s: float | None) -> None:
-    """Refuse a --task-timeout (s) beyond :data:`TASK_TIMEOUT_MAX_S`."""
-    if task_timeout_s is not None and task_timeout_s > TASK_TIMEOUT_MAX_S:
-        raise InputError(f"--task-timeout {task_timeout_s:g}: at most {TASK_TIMEOUT_MAX_S:g} s "
-                         "(a week; 0: no limit)")
 
 
 def _check_runs(n_networks: int, scenarios: int, n_planners: int) -> None:
@@ -403,7 +405,7 @@ def _sweep(request: SweepRequest, executor, owned: bool) -> SweepResult:
                                                  if (out / FEASIBILITY_CSV).is_file() else []),
                               summary_path, table_path, out / CONFIG_TOML],
                        error_rows=errors, cpu_s=dict(cpu), sims=dict(sims),
-                       jobs=request.workers(len(wanted)) if owned and todo else None)
+                       jobs=request.workers(request.n_runs) if owned and todo else None)
 
 
 def _append(journal: RunsJournal, line: str, saved: int | None = None) -> None:
