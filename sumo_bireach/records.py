@@ -43,7 +43,6 @@ BASELINES = {"leading-edge": "Orzechowski et al. 2018",
              "occluded-particles": "Yu et al. 2019"}
 
 RUNS_CSV = "runs.csv"
-KEY_COLUMNS = ("network", "scenario_index", "planner")
 HEADER = ",".join(RESULT_COLUMNS) + "\n"
 
 RunKey = tuple[str, int, str]
