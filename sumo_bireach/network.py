@@ -13,6 +13,7 @@ import json
 import re
 import xml.etree.ElementTree as ET
 import zlib
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -227,6 +228,50 @@ def read_meta(folder: str | Path) -> dict:
     if not isinstance(meta, dict):
         raise InputError(f"{meta_path}: not a JSON object")
     return meta
+
+
+@dataclass(frozen=True)
+class NetworkRef:
+    """A network folder and the name its scenarios are seeded with (meta.json ``name``)."""
+
+    name: str
+    path: Path
+
+
+def _network_name(folder: Path) -> str:
+    return str(read_meta(folder).get("name") or folder.name)
+
+
+def find_networks(paths: Sequence[str | Path]) -> list[NetworkRef]:
+    """Every network folder in ``paths``: a path is a network (has meta.json) or a folder of them.
+
+    Raises:
+        InputError: a path that does not exist, holds no network, or two networks of one name.
+    """
+    found: list[Path] = []
+    for p in map(Path, paths):
+        if not p.exists():
+            raise InputError(f"not found: {p}")
+        if (p / "meta.json").is_file():
+            found.append(p)
+            continue
+        if not p.is_dir():
+            raise InputError(f"{p}: not a network folder nor a folder of networks")
+        inside = sorted(m.parent for m in p.rglob("meta.json")
+                        if not any(part.startswith(".") for part in m.relative_to(p).parts))
+        if not inside:
+            raise InputError(f"{p}: no network folders (with meta.json) inside")
+        found.extend(inside)
+    refs: dict[str, NetworkRef] = {}
+    for folder in found:
+        if not (folder / "net.net.xml.gz").is_file():
+            raise InputError(f"{folder}: network folder without net.net.xml.gz")
+        name = _network_name(folder)
+        ref = NetworkRef(name, folder.resolve())
+        if name in refs and refs[name].path != ref.path:
+            raise InputError(f"two networks are named {name!r}: {refs[name].path} and {folder}")
+        refs[name] = ref
+    return sorted(refs.values(), key=lambda r: r.name)
 
 
 def _read_net(net_path: Path):

@@ -27,7 +27,7 @@ from pathlib import Path
 
 from ...config import Config, config_from_dict, tomllib
 from ...errors import InputError
-from ...network import read_meta
+from ...network import NetworkRef, find_networks
 from ...outputs import atomic_write_text, check_output_dir, write_error
 from ...records import RUNS_CSV, format_row, read_runs, row_key
 from ..analysis.figures import REPORT_FIGURES
@@ -64,14 +64,6 @@ SWEEP_RUNS_MAX = 1_000_000
 # Worker processes per usable core, for workers on this machine: the runs are CPU-bound (more
 # only share the cores) and every worker holds its own SUMO and planners.
 JOBS_PER_CORE_MAX = 4
-
-
-@dataclass(frozen=True)
-class NetworkRef:
-    """A network folder and the name its scenarios are seeded with (meta.json ``name``)."""
-
-    name: str
-    path: Path
 
 
 @dataclass(frozen=True)
@@ -132,42 +124,6 @@ class SweepResult:
     cpu_s: dict[str, float] = field(default_factory=dict)
     sims: dict[str, int] = field(default_factory=dict)
     jobs: int | None = None  # the workers this session's runs had (None: not known)
-
-
-def _network_name(folder: Path) -> str:
-    return str(read_meta(folder).get("name") or folder.name)
-
-
-def find_networks(paths: Sequence[str | Path]) -> list[NetworkRef]:
-    """Every network folder in ``paths``: a path is a network (has meta.json) or a folder of them.
-
-    Raises:
-        InputError: a path that does not exist, holds no network, or two networks of one name.
-    """
-    found: list[Path] = []
-    for p in map(Path, paths):
-        if not p.exists():
-            raise InputError(f"not found: {p}")
-        if (p / "meta.json").is_file():
-            found.append(p)
-            continue
-        if not p.is_dir():
-            raise InputError(f"{p}: not a network folder nor a folder of networks")
-        inside = sorted(m.parent for m in p.rglob("meta.json")
-                        if not any(part.startswith(".") for part in m.relative_to(p).parts))
-        if not inside:
-            raise InputError(f"{p}: no network folders (with meta.json) inside")
-        found.extend(inside)
-    refs: dict[str, NetworkRef] = {}
-    for folder in found:
-        if not (folder / "net.net.xml.gz").is_file():
-            raise InputError(f"{folder}: network folder without net.net.xml.gz")
-        name = _network_name(folder)
-        ref = NetworkRef(name, folder.resolve())
-        if name in refs and refs[name].path != ref.path:
-            raise InputError(f"two networks are named {name!r}: {refs[name].path} and {folder}")
-        refs[name] = ref
-    return sorted(refs.values(), key=lambda r: r.name)
 
 
 def default_planners() -> list[str]:
