@@ -65,7 +65,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--version", action="version", version=f"sumo-bireach {__version__}")
     sub = ap.add_subparsers(dest="command", required=True)
     for add in (_add_networks, _add_run, _add_sweep, _add_report, _add_bench, _add_figures,
-                _add_config):
+                _add_config, _add_export_commonroad):
         add(sub)
     return ap
 
@@ -217,6 +217,24 @@ def _add_config(sub: argparse._SubParsersAction) -> None:
     _common(c)
 
 
+def _add_export_commonroad(sub: argparse._SubParsersAction) -> None:
+    """`export-commonroad`: scenarios as CommonRoad XML files."""
+    e = sub.add_parser("export-commonroad",
+                       help="write scenarios as CommonRoad XML files (needs commonroad-io)")
+    e.add_argument("targets", nargs="+", metavar="NETWORK",
+                   help="a network folder (one file); with --scenarios also several, or "
+                        "folders of networks")
+    e.add_argument("--seed", type=int, default=0, help="root seed (default 0)")
+    e.add_argument("--index", type=int, default=None,
+                   help="scenario index of the one file (default 0)")
+    e.add_argument("--scenarios", type=int, default=None, metavar="N",
+                   help="write scenarios 0..N-1 of every network, one file each, into -o DIR")
+    e.add_argument("-o", "--out", type=Path, required=True, metavar="FILE.xml|DIR",
+                   help="the file (one scenario) or the folder (--scenarios)")
+    e.add_argument("--force", action="store_true", help="replace existing files")
+    _common(e)
+
+
 def _dispatch(args) -> int:
     cmd = args.command
     cfg = _config(args)
@@ -234,6 +252,8 @@ def _dispatch(args) -> int:
         return _cmd_figures(args, cfg)
     if cmd == "config":
         return _cmd_config(args, cfg)
+    if cmd == "export-commonroad":
+        return _cmd_export_commonroad(args, cfg)
     raise BireachError(f"unknown command {cmd}")  # pragma: no cover
 
 
@@ -326,6 +346,13 @@ def _cmd_figures(args, cfg) -> int:
         check_output_dir(args.out, "--out")
         return baseline1_command(args.out, cfg, seeds=args.seeds)
     raise BireachError(f"unknown figure {args.figures_command}")  # pragma: no cover
+
+
+def _cmd_export_commonroad(args, cfg) -> int:
+    from .interop.commonroad import export_commonroad_command
+
+    return export_commonroad_command(args.targets, cfg, seed=args.seed, index=args.index,
+                                     scenarios=args.scenarios, out=args.out, force=args.force)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -61,6 +61,7 @@ def _layer(mod: str) -> float:
         ("sumo_bireach.viz", 6),
         ("sumo_bireach.netbuild", 5),
         ("sumo_bireach.sim", 5),
+        ("sumo_bireach.interop", 5),
         ("sumo_bireach.planners.registry", 4),
         ("sumo_bireach.planners.shared", 3),
         ("sumo_bireach.planners.base", 2),
@@ -128,3 +129,23 @@ def test_the_rules_catch_a_violation():
     # and the import reader sees relative imports in packages and plain modules alike
     assert "sumo_bireach.planners.shared.gates" in IMPORTS["sumo_bireach.planners.leading_edge"]
     assert "sumo_bireach.planners.base" in IMPORTS["sumo_bireach.planners.shared.desired"]
+
+
+@pytest.mark.unit
+def test_interop_reads_the_model_and_alone_imports_commonroad():
+    """An export reads the network, the scenario and the config, never the simulation or the
+    runner; commonroad-io (an optional extra) is imported in interop/ only."""
+    for m, ns in IMPORTS.items():
+        if m.startswith("sumo_bireach.interop"):
+            assert not [n for n in ns if n.startswith(("sumo_bireach.sim",
+                                                       "sumo_bireach.runner"))], m
+    outside = []
+    for path in PKG.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                     [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level
+                     else [])
+            if any(n.split(".")[0] == "commonroad" for n in names):
+                if not _module_name(path).startswith("sumo_bireach.interop"):
+                    outside.append(_module_name(path))
+    assert not outside, outside

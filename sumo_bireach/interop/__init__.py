@@ -1,0 +1,1 @@
+"""Exports to other tools' formats (the CommonRoad scenario format)."""
