@@ -215,33 +215,122 @@ def run_episode(rm: RoadMap, scenario: Scenario, planner_name: str, config: Conf
 
 def _run(rm: RoadMap, scenario: Scenario, planner_name: str, cls, config: Config, record: bool,
          wall0: float, sumo_extra_args: tuple[str, ...], pio: _PlannerIO) -> EpisodeResult:
-    """The episode itself: every step, measure the ego, check the end, sense, plan and command;
-    then the row's metrics. The planner is called through ``pio``. Raises what SUMO or the
-    planner raise."""
-    route = rm.movements[scenario.ego.movement_id]
-    loop = _Loop(rm, scenario, route, config, getattr(cls, "uses_oracle", False))
-    planner = pio.call("__init__", cls, config, rm, route, scenario.component_rng(0))
-    with SumoSession(scenario, rm, config, sumo_extra_args) as sess:
-        snap = _insert_ego(sess)
-        while True:
-            ego = loop.measure(snap)
-            end = loop.end(snap, ego)
-            if end is not None:
-                break
-            obs = loop.sense(snap, ego)
+    """The episode itself, an :class:`EpisodeStepper` driven by the planner (called through
+    ``pio``); then the row's metrics. Raises what SUMO or the planner raise."""
+    stepper = EpisodeStepper(rm, scenario, config, uses_oracle=getattr(cls, "uses_oracle", False),
+                             record=record, sumo_extra_args=sumo_extra_args)
+    planner = pio.call("__init__", cls, config, rm, stepper.route, scenario.component_rng(0))
+    with stepper:
+        obs = stepper.start()
+        while obs is not None:
             cmd = pio.call("plan", planner.plan, obs)
             printed = pio.take()
-            v_cmd = _speed_command(ego.state, cmd, config)
-            sess.set_ego_speed(v_cmd)
-            if record:
-                loop.steps.append(StepRecord(obs.t_s, snap, obs.ego, obs.visibility,
-                                             tuple(o.vehicle_id for o in obs.observed), cmd,
-                                             v_cmd, planner.timings_ms[-1], printed))
-            snap = sess.step()
-    row = _result_row(base_row(scenario, planner_name, rm, config), loop, end,
-                      planner.timings_ms, config.sim.step_s)
+            obs = stepper.act(cmd, planner.timings_ms[-1] if record else 0.0, printed)
+    row = stepper.row(base_row(scenario, planner_name, rm, config), planner.timings_ms)
     row["wall_time_s"] = round(time.perf_counter() - wall0, 4)
-    return EpisodeResult(row, loop.steps)
+    return EpisodeResult(row, stepper.steps)
+
+
+class EpisodeStepper:
+    """One episode, one controller step at a time: :meth:`start` runs SUMO until the ego is in
+    and gives the first :class:`Observation`; :meth:`act` turns a :class:`Command` into the
+    speed command, steps SUMO and gives the next Observation, or None once the episode has ended
+    (goal, collision or timeout: :attr:`end`); :meth:`row` is then the result row.
+
+    :func:`run_episode` drives it with a planner, the Gymnasium environment
+    (:mod:`sumo_bireach.env`) with an agent's actions: both are this code. SUMO runs from
+    :meth:`start` until the episode ends or :meth:`close` (a context manager closes it too);
+    libsumo holds one simulation per process, so one stepper runs at a time.
+    """
+
+    def __init__(self, rm: RoadMap, scenario: Scenario, config: Config, *,
+                 uses_oracle: bool = False, record: bool = False,
+                 sumo_extra_args: tuple[str, ...] = ()) -> None:
+        self.rm, self.scenario, self.config = rm, scenario, config
+        self.route = rm.movements[scenario.ego.movement_id]
+        self.record = record
+        self.sumo_extra_args = tuple(sumo_extra_args)
+        self._loop = _Loop(rm, scenario, self.route, config, uses_oracle)
+        self._session: SumoSession | None = None
+        self.snapshot: WorldSnapshot | None = None  # the world at the current step
+        self.observation: Observation | None = None  # what the controller senses now
+        self.end: EpisodeEnd | None = None  # how the episode ended (None: it goes on)
+        self.speed_command_mps: float | None = None  # the last step's speed command
+        self._ego: _Ego | None = None
+
+    def __enter__(self) -> EpisodeStepper:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    @property
+    def steps(self) -> list[StepRecord]:
+        """Every step so far, when recording (else empty)."""
+        return self._loop.steps
+
+    @property
+    def running(self) -> bool:
+        """Whether SUMO runs for this stepper (from :meth:`start` until the end or close)."""
+        return self._session is not None
+
+    def start(self) -> Observation | None:
+        """Start SUMO, step until the ego is in, and give the first observation (None: the
+        episode ended at its first step)."""
+        if self._session is not None or self.end is not None:
+            raise BireachError("the episode has already started")
+        self._session = SumoSession(self.scenario, self.rm, self.config, self.sumo_extra_args)
+        self._session.start()
+        return self._advance(_insert_ego(self._session))
+
+    def act(self, cmd: Command, planner_ms: float = 0.0, printed: str = "") -> Observation | None:
+        """Apply ``cmd`` for one step (the controller's speed command v + a·dt); the next
+        observation, or None when the episode has ended. ``planner_ms`` and ``printed`` (what
+        the planner wrote) go into the step's record."""
+        if self.observation is None or self._session is None:
+            raise BireachError("no step to act on: the episode has "
+                               + ("ended" if self.end is not None else "not started"))
+        obs, ego = self.observation, self._ego
+        v_cmd = _speed_command(ego.state, cmd, self.config)
+        self._session.set_ego_speed(v_cmd)
+        self.speed_command_mps = v_cmd
+        if self.record:
+            self._loop.steps.append(StepRecord(obs.t_s, self.snapshot, obs.ego, obs.visibility,
+                                               tuple(o.vehicle_id for o in obs.observed), cmd,
+                                               v_cmd, planner_ms, printed))
+        return self._advance(self._session.step())
+
+    def _advance(self, snap: WorldSnapshot) -> Observation | None:
+        """Measure the ego in ``snap``, check the end, and sense unless it ended."""
+        self.snapshot = snap
+        self._ego = ego = self._loop.measure(snap)
+        self.end = self._loop.end(snap, ego)
+        if self.end is not None:
+            self.observation = None
+            self.close()
+            return None
+        self.observation = self._loop.sense(snap, ego)
+        return self.observation
+
+    def final_observation(self) -> Observation | None:
+        """What the sensor would see in the last snapshot, once the episode has ended (None
+        when SUMO removed the ego at the goal); it changes nothing of the row."""
+        if self.end is None or self._ego is None:
+            return None
+        return self._loop.sense(self.snapshot, self._ego, remember=False)
+
+    def row(self, columns: dict[str, Any], timings_ms: list[float]) -> dict[str, Any]:
+        """The result row of the ended episode (see :func:`_result_row`); ``timings_ms`` holds
+        one entry per planning step."""
+        if self.end is None:
+            raise BireachError("the episode has not ended")
+        return _result_row(columns, self._loop, self.end, timings_ms, self.config.sim.step_s)
+
+    def close(self) -> None:
+        """Stop SUMO (again: nothing)."""
+        if self._session is not None:
+            sess, self._session = self._session, None
+            sess.close()
 
 
 def _insert_ego(sess: SumoSession) -> WorldSnapshot:
@@ -266,7 +355,7 @@ class _Ego:
 
 
 @dataclass(frozen=True)
-class _End:
+class EpisodeEnd:
     """How and when the episode ended."""
 
     outcome: str  # goal, collision or timeout
@@ -302,33 +391,35 @@ class _Loop:
         self.speeds.append(st.speed_mps)
         return _Ego(st, s_e, accel, _corners(st), _all_corners(snap.others))
 
-    def end(self, snap: WorldSnapshot, ego: _Ego | None) -> _End | None:
+    def end(self, snap: WorldSnapshot, ego: _Ego | None) -> EpisodeEnd | None:
         """Goal, collision or timeout at this step; None: the episode goes on. Updates the
         closest approach."""
         t = snap.t_s
         if ego is None:
-            return _End("goal", t)
+            return EpisodeEnd("goal", t)
         if len(snap.others):
             hit, self.min_dist = _contact(ego.state, ego.corners, snap.others,
                                           ego.others_corners, self.min_dist)
             if hit is not None:
-                return _End("collision", t, snap.others[hit].vehicle_id)
+                return EpisodeEnd("collision", t, snap.others[hit].vehicle_id)
         if ego.s_m + 0.5 * ego.state.length_m >= self.scenario.ego.goal_front_s_m - 1e-9:
-            return _End("goal", t)
+            return EpisodeEnd("goal", t)
         if t >= self.config.sim.timeout_s - 1e-9:
-            return _End("timeout", t)
+            return EpisodeEnd("timeout", t)
         return None
 
-    def sense(self, snap: WorldSnapshot, ego: _Ego) -> Observation:
+    def sense(self, snap: WorldSnapshot, ego: _Ego, remember: bool = True) -> Observation:
         """What the planner receives at this step: what the ego's sensor sees (SPEC §4), and the
-        truth for planners that use the oracle."""
+        truth for planners that use the oracle. ``remember``: count the observed vehicles as
+        seen (``collision_other_observed``)."""
         st, config = ego.state, self.config
         vis = compute_visibility((st.x_m, st.y_m), self.rm.occluder_segments,
                                  ego.others_corners, config.sensor.range_m, config.sensor.n_bins)
         observed = tuple(VehicleObs(o.vehicle_id, o.x_m, o.y_m, o.heading_rad, o.speed_mps,
                                     o.lane_id, o.lane_pos_m, o.length_m, o.width_m)
                          for o, seen in zip(snap.others, vis.observed, strict=True) if seen)
-        self.observed_ever.update(o.vehicle_id for o in observed)
+        if remember:
+            self.observed_ever.update(o.vehicle_id for o in observed)
         truth = (scenario_truth(self.scenario, config, snap, self.others_mv)
                  if self.uses_oracle else None)
         return Observation(t_s=snap.t_s, step_s=config.sim.step_s,
@@ -343,7 +434,7 @@ def _speed_command(ego: VehicleState, cmd: Command, config: Config) -> float:
                config.ego.speed_max_mps)
 
 
-def _result_row(columns: dict[str, Any], loop: _Loop, end: _End, timings_ms: list[float],
+def _result_row(columns: dict[str, Any], loop: _Loop, end: EpisodeEnd, timings_ms: list[float],
                 dt: float) -> dict[str, Any]:
     """The row of a finished episode: ``columns`` (:func:`~.rows.base_row`), its outcome and
     the metrics of SPEC §8 from the ego's speeds (one per step, ``dt`` s apart)."""
