@@ -10,6 +10,7 @@ from __future__ import annotations
 import enum
 import hashlib
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
@@ -397,6 +398,13 @@ class Config:
     def write(self, path: Path) -> None:
         Path(path).write_text(self.to_toml())
 
+    def changed(self) -> dict[str, dict[str, Any]]:
+        """The values that differ from the defaults, as ``{section: {key: value}}`` (what a
+        config file would have to say to make this config)."""
+        default = Config().to_dict()
+        return {sec: diff for sec, values in self.to_dict().items()
+                if (diff := {k: v for k, v in values.items() if default[sec][k] != v})}
+
     def merged(self, *layers: dict[str, dict[str, Any]]) -> Config:
         """A new config with each ``{section: {key: value}}`` layer applied in turn (a later one
         wins); unknown keys are rejected, and each section is validated once, as a whole,
@@ -485,6 +493,21 @@ def load_config(path: str | Path | None = None, sets: list[str] | tuple[str, ...
     return cfg.merged(*layers)
 
 
+def resolve_config(config: Config | str | Path | None = None, sets: Sequence[str] = ()
+                   ) -> Config:
+    """A resolved config from a script's arguments: ``config`` (a :class:`Config`, a TOML
+    file's path, or None for the defaults), then each ``section.key=value`` of ``sets`` (as
+    ``--set``)."""
+    if isinstance(config, Config):
+        return load_config(None, tuple(sets), base=config) if sets else config
+    if config is not None and not isinstance(config, (str, Path)):
+        raise ConfigError(f"config: expected a Config, a TOML file's path or None, got "
+                          f"{type(config).__name__}")
+    if isinstance(sets, str):
+        raise ConfigError(f"config sets: expected a list of section.key=value, got {sets!r}")
+    return load_config(config, tuple(sets))
+
+
 def config_from_dict(data: dict[str, dict[str, Any]]) -> Config:
     """Rebuild a config from :meth:`Config.to_dict` output (e.g. a scenario or results file)."""
     return Config().merged(data)
@@ -495,4 +518,5 @@ __all__ = [
     "DesiredConfig", "BireachConfig", "BireachPlusConfig", "LeadingEdgeConfig",
     "OccludedParticlesConfig", "NaiveConfig", "OracleConfig", "Occluders", "Risk", "Clusterer",
     "ObservedRule", "TrafficModel", "load_config", "parse_set", "config_from_dict",
+    "resolve_config",
 ]

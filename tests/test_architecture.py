@@ -51,13 +51,13 @@ def _layer(mod: str) -> float:
     """Higher calls lower, never the other way round."""
     order = [
         ("sumo_bireach.cli", 9),
+        ("sumo_bireach.api", 8),
         ("sumo_bireach.runner.bench", 7.6),
         ("sumo_bireach.runner.experiments", 7.6),
         ("sumo_bireach.runner.sweep", 7.4),
         ("sumo_bireach.runner.analysis", 7.2),
         ("sumo_bireach.runner.episode", 7),
         ("sumo_bireach.runner", 7.8),
-        ("sumo_bireach.api", 6),
         ("sumo_bireach.viz", 6),
         ("sumo_bireach.netbuild", 5),
         ("sumo_bireach.sim", 5),
@@ -125,6 +125,8 @@ def test_the_rules_catch_a_violation():
     assert _layer("sumo_bireach.runner.sweep.sweep") > _layer("sumo_bireach.runner.analysis.report")
     assert _layer("sumo_bireach.planners.shared.gates") > _layer("sumo_bireach.planners.base")
     assert _layer("sumo_bireach.planners.naive") > _layer("sumo_bireach.planners.shared.gates")
+    # the script API calls the runner
+    assert _layer("sumo_bireach.api") > _layer("sumo_bireach.runner.sweep.sweep")
     # and the import reader sees relative imports in packages and plain modules alike
     assert "sumo_bireach.planners.shared.gates" in IMPORTS["sumo_bireach.planners.leading_edge"]
     assert "sumo_bireach.planners.base" in IMPORTS["sumo_bireach.planners.shared.desired"]

@@ -28,18 +28,20 @@ if TYPE_CHECKING:
 
 
 def resolve_target(target: str | Path, seed: int, index: int, config: Config,
-                   config_file: str | Path | None = None, config_sets: Sequence[str] = ()
-                   ) -> tuple[Scenario, RoadMap, Config]:
+                   config_file: str | Path | None = None, config_sets: Sequence[str] = (),
+                   user_config: Config | None = None) -> tuple[Scenario, RoadMap, Config]:
     """A network folder (scenario from seed/index) or a scenario file -> (scenario, map, config).
 
     A scenario file's own ``[config]`` table sits between the defaults and the user's config
-    (``config_file``, then each of ``config_sets``: the command line's ``--config``/``--set``).
+    (``config_file``, then each of ``config_sets``: the command line's ``--config``/``--set``;
+    a script's ``user_config`` counts as a config file saying what differs from the defaults).
     """
     p = Path(target)
     if p.is_file() and p.suffix == ".toml":
         sc = read_scenario(p)
         if sc.config_overrides:
-            base = Config().merged(sc.config_overrides)
+            base = Config().merged(sc.config_overrides,
+                                   user_config.changed() if user_config is not None else {})
             config = load_config(config_file, tuple(config_sets), base=base)
         rm = load_roadmap(sc.network_path, config.world)
         validate_scenario_file(sc, rm, config)
@@ -48,6 +50,20 @@ def resolve_target(target: str | Path, seed: int, index: int, config: Config,
         raise InputError(f"{p}: expected a network folder or a scenario .toml file")
     rm = load_roadmap(p, config.world)
     return generate_scenario(rm, seed, index, config), rm, config
+
+
+def feasibility_plan(rm: RoadMap, sc: Scenario, config: Config) -> Plan | None:
+    """The oracle's plan of the scenario, searched before the run as ``run`` does: None where
+    feasibility does not apply (reacting traffic) or the search failed (a warning on stderr:
+    the run itself reports what is wrong)."""
+    from .feasibility import applies, scenario_plan
+
+    try:
+        if applies(config):
+            return scenario_plan(rm, sc, config)
+    except Exception as exc:  # noqa: BLE001 - the run itself reports what is wrong
+        print(f"sumo-bireach: warning: feasibility search failed: {exc}", file=sys.stderr)
+    return None
 
 
 def write_trace(result: EpisodeResult, path: Path) -> None:
@@ -122,15 +138,10 @@ def run_command(target: str | Path, config: Config, *, planner: str, seed: int, 
     planner_class(planner)  # an unknown planner fails before SUMO starts
     outputs.check()
     sc, rm, config = resolve_target(target, seed, index, config, config_file, config_sets)
-    from .feasibility import applies, check_oracle, feasible_text, scenario_plan
+    from .feasibility import check_oracle, feasible_text
 
     check_oracle([planner], config)
-    plan = None
-    try:
-        if applies(config):
-            plan = scenario_plan(rm, sc, config)
-    except Exception as exc:  # noqa: BLE001 - the run itself reports what is wrong
-        print(f"sumo-bireach: warning: feasibility search failed: {exc}", file=sys.stderr)
+    plan = feasibility_plan(rm, sc, config)
     with tempfile.TemporaryDirectory(prefix="sumo-bireach-export-") as tmp:
         extra = fcd_args(Path(tmp) / FCD_FILE) if outputs.export_sumo else ()
         result = run_episode(rm, sc, planner, config, record=outputs.record,
