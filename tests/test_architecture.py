@@ -51,6 +51,7 @@ def _layer(mod: str) -> float:
     """Higher calls lower, never the other way round."""
     order = [
         ("sumo_bireach.cli", 9),
+        ("sumo_bireach.env", 8),
         ("sumo_bireach.api", 8),
         ("sumo_bireach.runner.bench", 7.6),
         ("sumo_bireach.runner.experiments", 7.6),
@@ -116,6 +117,16 @@ def test_no_planner_imports_another_planner():
 
 
 @pytest.mark.unit
+def test_the_environment_and_run_episode_share_the_stepper():
+    """One code path: the environment drives runner.episode.loop's EpisodeStepper (which
+    run_episode drives), and no planner or runner job below the benchmarks imports env."""
+    assert "sumo_bireach.runner.episode.loop" in IMPORTS["sumo_bireach.env.environment"]
+    users = {m for m, ns in IMPORTS.items() if any(n.startswith("sumo_bireach.env") for n in ns)
+             and not m.startswith("sumo_bireach.env")}
+    assert users <= {"sumo_bireach.runner.bench.env"}, users
+
+
+@pytest.mark.unit
 def test_the_rules_catch_a_violation():
     """The checks above can fail: an upward import and a planner-to-planner import are seen."""
     fake = {"sumo_bireach.planners.naive": {"sumo_bireach.planners.oracle"}}
@@ -125,7 +136,8 @@ def test_the_rules_catch_a_violation():
     assert _layer("sumo_bireach.runner.sweep.sweep") > _layer("sumo_bireach.runner.analysis.report")
     assert _layer("sumo_bireach.planners.shared.gates") > _layer("sumo_bireach.planners.base")
     assert _layer("sumo_bireach.planners.naive") > _layer("sumo_bireach.planners.shared.gates")
-    # the script API calls the runner
+    # the environment and the script API call the runner
+    assert _layer("sumo_bireach.env.environment") > _layer("sumo_bireach.runner.sweep.sweep")
     assert _layer("sumo_bireach.api") > _layer("sumo_bireach.runner.sweep.sweep")
     # and the import reader sees relative imports in packages and plain modules alike
     assert "sumo_bireach.planners.shared.gates" in IMPORTS["sumo_bireach.planners.leading_edge"]
