@@ -160,12 +160,13 @@ def _add_report(sub: argparse._SubParsersAction) -> None:
 
 
 def _add_bench(sub: argparse._SubParsersAction) -> None:
-    """`bench planners`, `bench feasibility` and `bench sweep`."""
+    """`bench planners`, `bench feasibility`, `bench sweep` and `bench env`."""
     be = sub.add_parser("bench", help="benchmarks that print their numbers")
     bsub = be.add_subparsers(dest="bench_command", required=True)
     _add_bench_planners(bsub)
     _add_bench_feasibility(bsub)
     _add_bench_sweep(bsub)
+    _add_bench_env(bsub)
 
 
 def _add_bench_planners(bsub: argparse._SubParsersAction) -> None:
@@ -196,6 +197,18 @@ def _add_bench_sweep(bsub: argparse._SubParsersAction) -> None:
                     help="repeats of the whole bench; medians are reported (default 3)")
     bs.add_argument("--json", action="store_true")
     _common(bs)
+
+
+def _add_bench_env(bsub: argparse._SubParsersAction) -> None:
+    """`bench env`: the Gymnasium environment's step against the controller's own."""
+    bv = bsub.add_parser("env", help="time per step of the Gymnasium environment against "
+                                     "run_episode's loop, same scenarios and actions")
+    bv.add_argument("--scenarios", type=int, default=5,
+                    help="scenarios per network (default 5)")
+    bv.add_argument("--rounds", type=int, default=3,
+                    help="rounds over the scenarios, interleaved (default 3)")
+    bv.add_argument("--json", action="store_true")
+    _common(bv)
 
 
 def _add_figures(sub: argparse._SubParsersAction) -> None:
@@ -310,6 +323,11 @@ def _cmd_bench(args, cfg) -> int:
 
         return bench_sweep_command(cfg, planners=args.planners, rounds=args.rounds,
                                    as_json=args.json)
+    if args.bench_command == "env":
+        from .runner.bench.env import bench_env_command
+
+        return bench_env_command(cfg, scenarios=args.scenarios, rounds=args.rounds,
+                                 as_json=args.json)
     from .runner.bench.calls import bench_feasibility_command, bench_planners_command
 
     if args.bench_command == "feasibility":

@@ -51,9 +51,9 @@ def _layer(mod: str) -> float:
     """Higher calls lower, never the other way round."""
     order = [
         ("sumo_bireach.cli", 9),
+        ("sumo_bireach.runner.bench", 8.5),
         ("sumo_bireach.env", 8),
         ("sumo_bireach.api", 8),
-        ("sumo_bireach.runner.bench", 7.6),
         ("sumo_bireach.runner.experiments", 7.6),
         ("sumo_bireach.runner.sweep", 7.4),
         ("sumo_bireach.runner.analysis", 7.2),
@@ -136,9 +136,11 @@ def test_the_rules_catch_a_violation():
     assert _layer("sumo_bireach.runner.sweep.sweep") > _layer("sumo_bireach.runner.analysis.report")
     assert _layer("sumo_bireach.planners.shared.gates") > _layer("sumo_bireach.planners.base")
     assert _layer("sumo_bireach.planners.naive") > _layer("sumo_bireach.planners.shared.gates")
-    # the environment and the script API call the runner
+    # the environment and the script API call the runner; bench env times the environment
     assert _layer("sumo_bireach.env.environment") > _layer("sumo_bireach.runner.sweep.sweep")
     assert _layer("sumo_bireach.api") > _layer("sumo_bireach.runner.sweep.sweep")
+    assert _layer("sumo_bireach.runner.bench.env") > _layer("sumo_bireach.env")
+    assert _layer("sumo_bireach.cli") > _layer("sumo_bireach.runner.bench.env")
     # and the import reader sees relative imports in packages and plain modules alike
     assert "sumo_bireach.planners.shared.gates" in IMPORTS["sumo_bireach.planners.leading_edge"]
     assert "sumo_bireach.planners.base" in IMPORTS["sumo_bireach.planners.shared.desired"]

@@ -1,4 +1,5 @@
-"""``bench planners``, ``feasibility`` and ``sweep``: the records they print, as documented."""
+"""``bench planners``, ``feasibility``, ``sweep`` and ``env``: the records they print, as
+documented."""
 
 from __future__ import annotations
 
@@ -71,3 +72,35 @@ def test_bench_sweep_reports_medians_of_rounds_and_the_ratio_to_naive():
     assert "target: bireach-plus <= 0.25 core-s/sim at j=1" in text
     with pytest.raises(InputError, match="--rounds"):
         run_bench(Config(), ["naive"], jobs_list=(1,), scenarios=1, rounds=0)
+
+
+def test_bench_env_times_both_ways_on_the_same_steps(capsys):
+    from sumo_bireach.errors import InputError
+    from sumo_bireach.network import load_roadmap
+    from sumo_bireach.runner.bench.env import bench_env_command, format_bench_env, run_bench_env
+    from sumo_bireach.runner.episode.loop import run_episode
+    from sumo_bireach.scenario import generate_scenario
+
+    cfg = Config()
+    res = run_bench_env(cfg, scenarios=2, rounds=2, root=ROOT / "networks" / "synthetic")
+    assert res["networks"] == ["synthetic"] and res["rounds"] == 2
+    # every step of naive's two episodes, twice, both ways (the loop's first step has no
+    # predecessor to be timed from)
+    rm = load_roadmap(ROOT / "networks" / "synthetic")
+    naive_steps = sum(run_episode(rm, generate_scenario(rm, 0, i, cfg), "naive", cfg).row["steps"]
+                      for i in range(2))
+    assert res["steps"] == {"env": 2 * naive_steps, "loop": 2 * (naive_steps - 2)}
+    for key in ("loop", "env"):
+        assert 0 < res["median_ms"][key] <= res["p90_ms"][key]
+    assert res["ratio"] == pytest.approx(res["median_ms"]["env"] / res["median_ms"]["loop"],
+                                         rel=1e-2)
+    text = format_bench_env(res)
+    assert "ratio env / loop (medians)" in text and "target <= 1.2" in text
+    with pytest.raises(InputError, match="--rounds"):
+        run_bench_env(cfg, scenarios=1, rounds=0)
+    with pytest.raises(InputError, match="--scenarios"):
+        run_bench_env(cfg, scenarios=0)
+    assert bench_env_command(cfg, scenarios=1, rounds=1, as_json=True,
+                             root=ROOT / "networks") == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["networks"][0] == "synthetic" and len(out["networks"]) == 3
