@@ -166,6 +166,7 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     _add_bench_planners(bsub)
     _add_bench_feasibility(bsub)
     _add_bench_sweep(bsub)
+    _add_bench_profile(bsub)
 
 
 def _add_bench_planners(bsub: argparse._SubParsersAction) -> None:
@@ -215,6 +216,26 @@ def _add_config(sub: argparse._SubParsersAction) -> None:
     c.add_argument("-o", "--out", type=Path, default=None, help="write to this TOML file")
     c.add_argument("--force", action="store_true", help="replace an existing -o file")
     _common(c)
+
+
+def _add_bench_profile(bsub: argparse._SubParsersAction) -> None:
+    """`bench profile`: CPU ms per planning step, per part of the loop and of each planner."""
+    bp = bsub.add_parser("profile", help="CPU time per planning step, per part and planner")
+    bp.add_argument("--planners", type=_csv_list, default=None,
+                    help="built-in planners (default: all six)")
+    bp.add_argument("--networks", type=_csv_list, default=None,
+                    help="network folders or names under networks/ (default: bench sweep's)")
+    bp.add_argument("--scenarios", type=int, default=3,
+                    help="scenarios per network (default 3)")
+    bp.add_argument("--json", action="store_true")
+    _common(bp)
+
+
+def _cmd_bench_profile(args, cfg) -> int:
+    from .runner.bench.profile import bench_profile_command
+
+    return bench_profile_command(cfg, planners=args.planners, networks=args.networks,
+                                 scenarios=args.scenarios, as_json=args.json)
 
 
 def _dispatch(args) -> int:
@@ -305,6 +326,8 @@ def _cmd_report(args, cfg) -> int:
 
 
 def _cmd_bench(args, cfg) -> int:
+    if args.bench_command == "profile":
+        return _cmd_bench_profile(args, cfg)
     if args.bench_command == "sweep":
         from .runner.bench.sweep import bench_sweep_command
 
