@@ -27,11 +27,14 @@ def rectangle_corners(
         Corners, shape (..., 4, 2), m. A single rectangle gives (4, 2).
     """
     center = np.asarray(center_xy, dtype=float)
-    heading = np.asarray(heading_rad, dtype=float)
-    length = np.asarray(length_m, dtype=float)
-    width = np.asarray(width_m, dtype=float)
     if center.shape[-1:] != (2,):
         raise ValueError(f"center_xy must have shape (..., 2), got {center.shape}")
+    heading = np.asarray(heading_rad, dtype=float)
+    if center.ndim == 1 and heading.ndim == 0 and np.ndim(length_m) == 0 \
+            and np.ndim(width_m) == 0:
+        return _one_rectangle(center, heading, float(length_m), float(width_m))
+    length = np.asarray(length_m, dtype=float)
+    width = np.asarray(width_m, dtype=float)
     shape = np.broadcast_shapes(center.shape[:-1], heading.shape, length.shape, width.shape)
     c, s = np.cos(heading)[..., None], np.sin(heading)[..., None]
     bx = _UNIT_CORNERS[:, 0] * length[..., None]  # (..., 4) body-frame x
@@ -40,6 +43,19 @@ def rectangle_corners(
     out[..., 0] = center[..., 0, None] + c * bx - s * by
     out[..., 1] = center[..., 1, None] + s * bx + c * by
     return out
+
+
+def _one_rectangle(center: np.ndarray, heading: np.ndarray, length: float, width: float
+                   ) -> np.ndarray:
+    """:func:`rectangle_corners` of one rectangle (4, 2) in Python floats, with the array path's
+    roundings: its corner k is (x + c·bx_k) − s·by_k, (y + s·bx_k) + c·by_k with bx_k = ±L/2 and
+    by_k = ±W/2, and c·(−L/2) = −(c·L/2) exactly, so each is (x ± p) ∓ q or (y ± r) ∓ u."""
+    c, s = float(np.cos(heading)), float(np.sin(heading))
+    hl, hw = 0.5 * length, 0.5 * width
+    p, q, r, u = c * hl, s * hw, s * hl, c * hw
+    x, y = float(center[0]), float(center[1])
+    xm, xp, ym, yp = x - p, x + p, y - r, y + r
+    return np.array([[xm + q, ym - u], [xp + q, yp - u], [xp - q, yp + u], [xm - q, ym + u]])
 
 
 def _axes(corners: np.ndarray) -> np.ndarray:
