@@ -20,6 +20,7 @@ import numpy as np
 from .base import Command, Observation, Planner
 from .shared.conflicts import candidate_zones
 from .shared.desired import desired_for
+from .shared.explain import LazyExplain
 from .shared.lane_visibility import PathVisibility, path_visibility
 from .shared.overlap import OverlapTable, overlap_tables
 from .shared.particles import (
@@ -120,6 +121,12 @@ def count_overlaps(near: NearTable, s_o: np.ndarray, v_o: np.ndarray, chunk: int
     return counts
 
 
+def _phantoms_xy(phantoms: list[tuple[object, np.ndarray]]) -> np.ndarray:
+    """Map coordinates (K, 2) of the phantoms of every table, m."""
+    xy = [mv.path.xy(s_o).reshape(-1, 2) for mv, s_o in phantoms]
+    return np.concatenate(xy) if xy else np.zeros((0, 2))
+
+
 class OccludedParticlesPlanner(Planner):
     """Yu et al. 2019 baseline; see the module docstring."""
 
@@ -155,7 +162,7 @@ class OccludedParticlesPlanner(Planner):
         # phantoms over every occluded stretch of every conflicting movement
         hits = np.zeros(n, dtype=np.int64)
         n_phantoms = 0
-        ph_xy = []
+        phantoms = []  # (movement, centres) per table, for the explanation
         near: dict[int, NearTable] = {}  # per table, looked up only when something is on it
 
         traj: tuple[np.ndarray, np.ndarray] | None = None  # built on first use
@@ -178,7 +185,7 @@ class OccludedParticlesPlanner(Planner):
             s_o, v_o = sample_phantoms(rng, pv, ocfg.phantoms_per_m, ocfg.speed_min_mps,
                                        ocfg.speed_max_mps)
             n_phantoms += len(s_o)
-            ph_xy.append(mv.path.xy(s_o).reshape(-1, 2))
+            phantoms.append((mv, s_o))
             if len(s_o):
                 hits += count_overlaps(near_of(i), s_o, v_o)
         w_s = 1.0 - hits / n_phantoms if n_phantoms else np.ones(n)
@@ -199,12 +206,9 @@ class OccludedParticlesPlanner(Planner):
         risk = float(1.0 - w_s.min())
         accel, _ = select_action(actions, bcfg.dbscan_eps_mps2, bcfg.dbscan_min_fraction,
                                  bcfg.clusterer, risk > 0.0, u_d, a_min)
-        explain = {
-            "u_d": u_d,
-            "frs_xy": route.path.xy(s_e),
-            "w_s": w_s,
-            "phantoms_xy": np.concatenate(ph_xy) if ph_xy else np.zeros((0, 2)),
-            "n_phantoms": n_phantoms,
-            "risk": risk,
-        }
+        explain = LazyExplain(
+            {"u_d": u_d, "w_s": w_s, "n_phantoms": n_phantoms, "risk": risk},
+            {"frs_xy": lambda: route.path.xy(s_e),
+             "phantoms_xy": lambda: _phantoms_xy(phantoms)},
+            order=("u_d", "frs_xy", "w_s", "phantoms_xy", "n_phantoms", "risk"))
         return Command(accel, risk=risk, explain=explain)
