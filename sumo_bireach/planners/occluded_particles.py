@@ -13,7 +13,7 @@ particle is in.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -185,18 +185,26 @@ class OccludedParticlesPlanner(Planner):
         phantoms = []  # (movement, centres) per table, for the explanation
         near: dict[int, NearTable] = {}  # per table, looked up only when something is on it
 
-        traj: tuple[np.ndarray, np.ndarray] | None = None  # built on first use
+        traj: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # built on first use
 
         def near_of(i: int) -> NearTable:
             nonlocal traj
             if traj is None:
                 # the trajectories up to T, sampled at most _CHECK_DT_S apart: "never
-                # overlaps" is tested at every sample (the last one is x_e(T))
-                tau = t[:, None] * np.linspace(0.0, 1.0, m)[None, :]
-                s_traj, _ = frs_const_accel(s0[:, None], v0[:, None], a[:, None], tau, v_max)
-                traj = (s_traj, tau)
+                # overlaps" is tested at every sample (the first one is x_e(0) = s0, the last
+                # one x_e(T)); only of the particles that may reach some table's ego extent
+                # (near_table would pass over the others)
+                e_lo = min(tb.ego_extent[0] for tb in tables)
+                e_hi = max(tb.ego_extent[1] for tb in tables)
+                rows = np.flatnonzero((s_e >= e_lo) & (s0 < e_hi))
+                tau = t[rows, None] * np.linspace(0.0, 1.0, m)[None, :]
+                s_traj, _ = frs_const_accel(s0[rows, None], v0[rows, None], a[rows, None], tau,
+                                            v_max)
+                traj = (rows, s_traj, tau)
             if i not in near:
-                near[i] = near_table(tables[i], *traj)
+                rows, s_traj, tau = traj
+                nt = near_table(tables[i], s_traj, tau)
+                near[i] = replace(nt, inside=rows[nt.inside], n_particles=n)
             return near[i]
 
         for i, tab in enumerate(tables):
