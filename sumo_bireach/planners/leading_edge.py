@@ -17,6 +17,7 @@ import numpy as np
 from .base import Command, Observation, Planner
 from .shared.conflicts import candidate_zones
 from .shared.desired import desired_for
+from .shared.explain import LazyExplain
 from .shared.gates import Agents, Gate, gates_for_route, plans_clear
 from .shared.lane_visibility import path_visibility
 from .shared.particles import frs_const_accel
@@ -100,6 +101,12 @@ def leader_safe(s0: float, v0: float, cands: np.ndarray, leaders: list[tuple[flo
     return ok
 
 
+def _phantoms_xy(gates: list[Gate], s_c: list[float]) -> np.ndarray:
+    """Map coordinates (K, 2) of the phantoms' centres (``s_c`` on each gate's movement), m."""
+    return np.array([g.zone.other.path.xy(s) for g, s in zip(gates, s_c, strict=True)],
+                    dtype=float).reshape(-1, 2)
+
+
 class LeadingEdgePlanner(Planner):
     """Set-based leading-edge baseline; see the module docstring."""
 
@@ -124,14 +131,13 @@ class LeadingEdgePlanner(Planner):
         active = [g for g in gates if ego.s_m < g.clear_s]
 
         agents = []
-        ph_xy, ph_mv, ph_s, ph_t = [], [], [], []
+        ph_mv, ph_s, ph_t = [], [], []
         for g in active:
             pv = path_visibility(obs.visibility, g.zone.other, lcfg.lane_sample_m)
             # the phantom's front at the leading edge: the nearest a hidden vehicle can be
             edge = pv.leading_edge(g.other_last_s + 0.5 * len_o)
             s_c = edge - 0.5 * len_o
             agents.append(Agents(s_c, v_ph))
-            ph_xy.append(g.zone.other.path.xy(s_c))
             ph_mv.append(g.zone.other.movement_id)
             ph_s.append(s_c)
             ph_t.append(max(g.other_in_s - s_c, 0.0) / v_ph)
@@ -163,9 +169,8 @@ class LeadingEdgePlanner(Planner):
             safe = cands[ok]
             accel = float(safe[np.argmin(np.abs(safe - u_d))])
         u_d_ok = bool(ok[np.argmin(np.abs(cands - u_d))])
-        explain = {
+        explain = LazyExplain({
             "u_d": u_d,
-            "phantoms_xy": np.array(ph_xy, dtype=float).reshape(-1, 2),
             "phantom_movements": tuple(ph_mv),
             "phantom_s": np.array(ph_s, dtype=float),
             "phantom_arrival_s": np.array(ph_t, dtype=float),
@@ -173,5 +178,5 @@ class LeadingEdgePlanner(Planner):
             "safe_accels": cands[ok],
             "chosen": accel,
             "failsafe": failsafe,
-        }
+        }, {"phantoms_xy": lambda: _phantoms_xy(active, ph_s)}, order=("u_d", "phantoms_xy"))
         return Command(accel, risk=float(not u_d_ok), explain=explain)
