@@ -19,7 +19,7 @@ from .shared.conflicts import candidate_zones
 from .shared.desired import desired_for
 from .shared.explain import LazyExplain
 from .shared.gates import Agents, Gate, gates_for_route, plans_clear
-from .shared.lane_visibility import path_visibility
+from .shared.lane_visibility import leading_edges_within
 from .shared.particles import frs_const_accel
 
 # How far ahead (s) and how finely (s) the plans are checked against the others.
@@ -132,10 +132,12 @@ class LeadingEdgePlanner(Planner):
 
         agents = []
         ph_mv, ph_s, ph_t = [], [], []
-        for g in active:
-            pv = path_visibility(obs.visibility, g.zone.other, lcfg.lane_sample_m)
-            # the phantom's front at the leading edge: the nearest a hidden vehicle can be
-            edge = pv.leading_edge(g.other_last_s + 0.5 * len_o)
+        # the phantom's front at the leading edge: the nearest a hidden vehicle can be (the
+        # whole path upstream of the zone looked at: the window reaches back to arc length 0)
+        edges = leading_edges_within(obs.visibility, [g.zone.other for g in active],
+                                     [g.other_last_s + 0.5 * len_o for g in active], np.inf,
+                                     lcfg.lane_sample_m)
+        for g, edge in zip(active, edges, strict=True):
             s_c = edge - 0.5 * len_o
             agents.append(Agents(s_c, v_ph))
             ph_mv.append(g.zone.other.movement_id)
