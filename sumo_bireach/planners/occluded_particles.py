@@ -62,8 +62,7 @@ def sample_phantoms(rng: np.random.Generator, pv: PathVisibility, per_m: float, 
 class NearTable:
     """The ego particles whose trajectories come within one table's ego extent, with their
     overlap intervals: the part of ``count_overlaps`` that does not depend on the others, done
-    once per table and plan. Besides the (n, M) intervals, their finite entries (the only ones
-    an other can hit) flattened particle by particle."""
+    once per table and plan."""
 
     table: OverlapTable
     inside: np.ndarray  # (n,) indices of those particles
@@ -71,10 +70,6 @@ class NearTable:
     hi: np.ndarray  # (n, M) m
     tau: np.ndarray  # (n, M) s
     n_particles: int
-    lo_f: np.ndarray  # (F,) lo of the entries with lo <= hi, row by row, m
-    hi_f: np.ndarray  # (F,) m
-    tau_f: np.ndarray  # (F,) s
-    row_end: np.ndarray  # (n,) one past each particle's last entry in the flat arrays
 
 
 def near_table(table: OverlapTable, s_e: np.ndarray, tau: np.ndarray) -> NearTable:
@@ -90,54 +85,39 @@ def near_table(table: OverlapTable, s_e: np.ndarray, tau: np.ndarray) -> NearTab
     # a lookup is finite only for ego centres in [e_lo, e_hi); other particles never overlap
     cand = np.flatnonzero((s_e[:, -1] >= e_lo) & (s_e[:, 0] < e_hi))
     lo, hi = table.lookup(s_e[cand])
-    finite = lo <= hi
-    reach = np.any(finite, axis=1)
-    lo, hi, tau_r, finite = lo[reach], hi[reach], tau[cand[reach]], finite[reach]
-    row_end = np.cumsum(np.count_nonzero(finite, axis=1))
-    return NearTable(table, cand[reach], lo, hi, tau_r, len(s_e), lo[finite], hi[finite],
-                     tau_r[finite], row_end)
+    reach = np.any(lo <= hi, axis=1)
+    return NearTable(table, cand[reach], lo[reach], hi[reach], tau[cand[reach]], len(s_e))
 
 
 def count_overlaps(near: NearTable, s_o: np.ndarray, v_o: np.ndarray, chunk: int = 1 << 21
                    ) -> np.ndarray:
     """Per ego particle, how many constant-speed others on the table's path ever overlap it.
 
-    Only the (particle, time) entries with an overlap interval are tested: where lo > hi no
-    position is in [lo, hi].
-
     Args:
         near: the particles near the table (``near_table``).
         s_o, v_o: the others' centres at time 0 (K,) m and speeds (K,) m/s.
-        chunk: bound on the (entries x others) block evaluated at once (at least one
-            particle's entries).
+        chunk: bound on the (particles x times x others) block evaluated at once.
 
     Returns:
         (N,) int: for each particle, the number of others overlapping it at one of its times.
     """
     counts = np.zeros(near.n_particles, dtype=np.int64)
-    inside = near.inside
+    inside, lo, hi, tau = near.inside, near.lo, near.hi, near.tau
     if not len(inside) or not len(s_o):
         return counts
-    lo, hi, tau = near.lo_f, near.hi_f, near.tau_f
     # only others that can be within the overlap range at some sampled time
-    t_max = float(near.tau.max())
-    keep = (s_o <= hi.max()) & (s_o + v_o * t_max >= lo.min())
+    finite = lo <= hi
+    t_max = float(tau.max())
+    keep = (s_o <= hi[finite].max()) & (s_o + v_o * t_max >= lo[finite].min())
     s_o, v_o = s_o[keep], v_o[keep]
     if not len(s_o):
         return counts
-    end = near.row_end
-    per_chunk = max(1, chunk // len(s_o))  # entries per block
-    r0 = 0
-    while r0 < len(inside):
-        e0 = int(end[r0 - 1]) if r0 else 0
-        r1 = max(r0 + 1, int(np.searchsorted(end, e0 + per_chunk, side="right")))
-        e1 = int(end[r1 - 1])
-        pos = s_o + v_o * tau[e0:e1, None]  # (F, K)
-        hit = (pos >= lo[e0:e1, None]) & (pos <= hi[e0:e1, None])
-        starts = np.concatenate(([0], end[r0:r1 - 1] - e0))
-        counts[inside[r0:r1]] = np.count_nonzero(np.logical_or.reduceat(hit, starts, axis=0),
-                                                 axis=1)
-        r0 = r1
+    step = max(1, chunk // (len(s_o) * tau.shape[1]))
+    for k0 in range(0, len(inside), step):
+        sl = slice(k0, k0 + step)
+        pos = s_o + v_o * tau[sl, :, None]  # (n, M, K)
+        hit = (pos >= lo[sl, :, None]) & (pos <= hi[sl, :, None])
+        counts[inside[sl]] = np.count_nonzero(hit.any(axis=1), axis=1)
     return counts
 
 
