@@ -5,7 +5,9 @@ seed 0), in this process, one after another, with timing wrappers installed arou
 collaborators and the planners' named steps for the duration of the profile (and removed
 after it): SUMO's step and the world read, the ego's measurement and the contact check, the
 visibility polygon, the rest of the observation, each planner's ``plan()`` and the functions it
-is made of. Each part's time is its own: what a wrapped function spends in another wrapped one
+is made of. Before each planner the process-wide caches are emptied (the road maps stay
+loaded), so that each pays its own per-route work, as in ``bench sweep``'s fresh workers. Each
+part's time is its own: what a wrapped function spends in another wrapped one
 is that one's part, so the parts of one planner add up to its whole episodes (the part
 ``episode, rest`` is what no wrapper claims: the scenario check, the row, Python's loop).
 
@@ -32,6 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ... import caches
 from ...config import Config
 from ...errors import BireachError, InputError
 from ...network import cached_roadmap
@@ -258,6 +261,9 @@ def _profile(config: Config, planners: list[str], networks: list[NetworkRef], sc
         episode(*cases[0], "naive", config)  # warm-up: imports, the networks' first use
         for p in planners:
             prof = PlannerProfile(p)
+            # every planner pays its own per-route work (zones, tables), as in bench sweep's
+            # fresh workers; the road maps stay loaded
+            caches.clear_all()
             clock.reset()
             for rm, sc in cases:
                 t0 = time.process_time_ns()
