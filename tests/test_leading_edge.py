@@ -352,3 +352,34 @@ def test_plans_clear_agrees_with_its_definition_on_random_plans(rm, seed):
             assert np.array_equal(plans_clear(s, t, *args), want)
             outcomes += np.bincount(want.ravel().astype(int), minlength=2)
     assert outcomes.min() > 20  # both verdicts, many times
+
+
+@pytest.mark.unit
+def test_leading_edges_of_all_zones_at_once_equal_each_path_visibility(rm_open):
+    """The planner's one call (the whole path upstream of each zone) gives the leading edge of
+    each zone's full path_visibility, exactly."""
+    from sumo_bireach.planners.shared.lane_visibility import (
+        leading_edges_within,
+        path_visibility,
+    )
+
+    route = rm_open.movements[ROUTE]
+    gates = gates_for_route(rm_open, route, 4.5, 1.8, 4.5, 1.8, 0.5)
+    rng = np.random.default_rng(5)
+    for trial in range(40):
+        # a few random square occluders near the junction, a random sensor position and range
+        centres = rng.uniform(-40.0, 40.0, (int(rng.integers(0, 6)), 2))
+        half = rng.uniform(1.0, 8.0, len(centres))
+        segs = []
+        for (x, y), h in zip(centres, half, strict=True):
+            sq = [(x - h, y - h), (x + h, y - h), (x + h, y + h), (x - h, y + h)]
+            segs += [(*sq[i], *sq[(i + 1) % 4]) for i in range(4)]
+        vis = compute_visibility(route.path.xy(rng.uniform(60.0, 110.0)),
+                                 np.array(segs).reshape(-1, 4), NO_VEHICLES,
+                                 rng.uniform(20.0, 200.0), 1440)
+        active = gates[int(rng.integers(0, len(gates))):]
+        s_before = [g.other_last_s + 2.25 + trial % 3 for g in active]
+        got = leading_edges_within(vis, [g.zone.other for g in active], s_before, np.inf, 0.5)
+        want = [path_visibility(vis, g.zone.other, 0.5).leading_edge(s)
+                for g, s in zip(active, s_before, strict=True)]
+        assert got == want

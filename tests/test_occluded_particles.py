@@ -238,3 +238,18 @@ def test_same_seed_same_commands(rm, cfg):
 def test_config_rejects_bad_values(key, value):
     with pytest.raises(ConfigError, match=f"occluded_particles.{key}"):
         Config().merged({"occluded_particles": {key: value}})
+
+
+@pytest.mark.unit
+def test_overlap_lookup_is_the_table_entry_inside_and_no_overlap_outside(rm):
+    route = rm.movements[ROUTE]
+    tab = overlap_tables(rm, route, 4.5, 1.8, 4.5, 1.8, 0.5)[0]
+    n = len(tab.lo)
+    s = tab.ego_s0 + GRID_M * np.concatenate([np.arange(-3, n + 3) + 0.5, [-1e9, 1e9]])
+    lo, hi = tab.lookup(s.reshape(-1, 2))
+    assert lo.shape == hi.shape == (len(s) // 2, 2)
+    k = np.floor((s - tab.ego_s0) / GRID_M).astype(np.int64)
+    inside = (k >= 0) & (k < n)
+    want_lo = np.where(inside, tab.lo[np.clip(k, 0, n - 1)], np.inf)
+    want_hi = np.where(inside, tab.hi[np.clip(k, 0, n - 1)], -np.inf)
+    assert lo.ravel().tobytes() == want_lo.tobytes() and hi.ravel().tobytes() == want_hi.tobytes()

@@ -24,6 +24,9 @@ class LazyExplain(Mapping):
             self._values[key] = self._lazy.pop(key)()
         return self._values[key]
 
+    def __contains__(self, key: object) -> bool:  # without computing the entry
+        return key in self._values or key in self._lazy
+
     def __iter__(self) -> Iterator[str]:
         return iter(self._keys)
 

@@ -192,6 +192,7 @@ class PlannerProfile:
         for part, ns in self.own_ns.items():
             parts.append({"part": part, "floor": part in FLOOR,
                           "ms_per_step": round(ns * 1e-6 / steps, 5),
+                          "calls": self.calls.get(part, 0),
                           "calls_per_step": round(self.calls.get(part, 0) / steps, 3),
                           "share": round(ns / parts_ns, 4) if parts_ns else 0.0})
         floor = sum(ns for p, ns in self.own_ns.items() if p in FLOOR)
