@@ -41,17 +41,9 @@ class OverlapTable:
     def lookup(self, s_e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(lo, hi) for ego centre positions ``s_e`` (any shape); (+inf, -inf) off the table."""
         k = np.floor((np.asarray(s_e, dtype=float) - self.ego_s0) / GRID_M).astype(np.int64)
-        k += 1  # entry k of the table is entry k + 1 of the padded one; 0 and n + 1 are off it
-        np.maximum(k, 0, out=k)
-        np.minimum(k, len(self.lo) + 1, out=k)
-        lo, hi = self._padded
-        return lo[k], hi[k]
-
-    @functools.cached_property
-    def _padded(self) -> tuple[np.ndarray, np.ndarray]:
-        """lo and hi with one "no overlap" entry (+inf, -inf) before and after."""
-        return (np.concatenate(([np.inf], self.lo, [np.inf])),
-                np.concatenate(([-np.inf], self.hi, [-np.inf])))
+        inside = (k >= 0) & (k < len(self.lo))
+        kc = np.clip(k, 0, len(self.lo) - 1)
+        return np.where(inside, self.lo[kc], np.inf), np.where(inside, self.hi[kc], -np.inf)
 
     @functools.cached_property
     def ego_extent(self) -> tuple[float, float]:
