@@ -25,8 +25,6 @@ from .shared.particles import frs_const_accel
 # How far ahead (s) and how finely (s) the plans are checked against the others.
 _CHECK_HORIZON_S = 10.0
 _CHECK_DT_S = 0.05
-_CHECK_T = np.arange(0.0, _CHECK_HORIZON_S + 0.5 * _CHECK_DT_S, _CHECK_DT_S)
-_CHECK_T.flags.writeable = False
 
 
 def plan_positions(s0: float, v0: float, cands: np.ndarray, t: np.ndarray, dt: float,
@@ -67,7 +65,7 @@ def admissible(s0: float, v0: float, cands: np.ndarray, gates: list[Gate] | tupl
         v_max: the ego model's speed limit (m/s).
     """
     cands = np.asarray(cands, dtype=float)
-    t = _CHECK_T
+    t = np.arange(0.0, _CHECK_HORIZON_S + 0.5 * _CHECK_DT_S, _CHECK_DT_S)
     s = plan_positions(s0, v0, cands, t, dt, a_min, v_max)  # (2, C, T)
     return plans_clear(s, t, gates, agents, s0, v0).any(axis=0)
 
@@ -103,17 +101,6 @@ def leader_safe(s0: float, v0: float, cands: np.ndarray, leaders: list[tuple[flo
     return ok
 
 
-def _with(grid: np.ndarray, u_d: float) -> np.ndarray:
-    """The candidates: the grid and u_d, ascending and without repeats (np.unique's result,
-    cheaper)."""
-    cands = np.append(grid, u_d)
-    cands.sort()
-    keep = np.empty(len(cands), dtype=bool)
-    keep[0] = True
-    np.not_equal(cands[1:], cands[:-1], out=keep[1:])
-    return cands[keep]
-
-
 def _phantoms_xy(gates: list[Gate], s_c: list[float]) -> np.ndarray:
     """Map coordinates (K, 2) of the phantoms' centres (``s_c`` on each gate's movement), m."""
     return np.array([g.zone.other.path.xy(s) for g, s in zip(gates, s_c, strict=True)],
@@ -130,14 +117,12 @@ class LeadingEdgePlanner(Planner):
         ec, tr = config.ego, config.traffic
         self._gates = gates_for_route(roadmap, route, ec.length_m, ec.width_m, tr.length_m,
                                       tr.width_m, config.leading_edge.margin_m)
-        self._grid = np.linspace(ec.accel_min_mps2, ec.accel_max_mps2,
-                                 config.leading_edge.n_candidates)
 
     def _plan(self, obs: Observation) -> Command:
         cfg = self.config
         lcfg = cfg.leading_edge
         ego, route, dt = obs.ego, obs.route, obs.step_s
-        a_min, v_max = cfg.ego.accel_min_mps2, cfg.ego.speed_max_mps
+        a_min, a_max, v_max = cfg.ego.accel_min_mps2, cfg.ego.accel_max_mps2, cfg.ego.speed_max_mps
         len_o = cfg.traffic.length_m
         v_ph = lcfg.phantom_speed_mps
         u_d = desired_for(obs, cfg.desired, cfg.ego.accel_min_mps2)
@@ -175,7 +160,7 @@ class LeadingEdgePlanner(Planner):
                 if s_o <= active[k].other_last_s:  # not yet past the zone
                     agents[k].observed.append((s_o, veh.speed_mps))
 
-        cands = _with(self._grid, u_d)
+        cands = np.unique(np.append(np.linspace(a_min, a_max, lcfg.n_candidates), u_d))
         ok = admissible(ego.s_m, ego.speed_mps, cands, active, agents, dt, a_min, v_max)
         ok &= leader_safe(ego.s_m, ego.speed_mps, cands, leaders, ego.length_m, lcfg.margin_m, dt,
                           a_min, v_max)
