@@ -160,13 +160,14 @@ def _add_report(sub: argparse._SubParsersAction) -> None:
 
 
 def _add_bench(sub: argparse._SubParsersAction) -> None:
-    """`bench planners`, `bench feasibility`, `bench sweep` and `bench env`."""
+    """`bench planners`, `bench feasibility`, `bench sweep`, `bench env` and `bench profile`."""
     be = sub.add_parser("bench", help="benchmarks that print their numbers")
     bsub = be.add_subparsers(dest="bench_command", required=True)
     _add_bench_planners(bsub)
     _add_bench_feasibility(bsub)
     _add_bench_sweep(bsub)
     _add_bench_env(bsub)
+    _add_bench_profile(bsub)
 
 
 def _add_bench_planners(bsub: argparse._SubParsersAction) -> None:
@@ -246,6 +247,26 @@ def _add_export_commonroad(sub: argparse._SubParsersAction) -> None:
                    help="the file (one scenario) or the folder (--scenarios)")
     e.add_argument("--force", action="store_true", help="replace existing files")
     _common(e)
+
+
+def _add_bench_profile(bsub: argparse._SubParsersAction) -> None:
+    """`bench profile`: CPU ms per planning step, per part of the loop and of each planner."""
+    bp = bsub.add_parser("profile", help="CPU time per planning step, per part and planner")
+    bp.add_argument("--planners", type=_csv_list, default=None,
+                    help="built-in planners (default: all six)")
+    bp.add_argument("--networks", type=_csv_list, default=None,
+                    help="network folders or names under networks/ (default: bench sweep's)")
+    bp.add_argument("--scenarios", type=int, default=3,
+                    help="scenarios per network (default 3)")
+    bp.add_argument("--json", action="store_true")
+    _common(bp)
+
+
+def _cmd_bench_profile(args, cfg) -> int:
+    from .runner.bench.profile import bench_profile_command
+
+    return bench_profile_command(cfg, planners=args.planners, networks=args.networks,
+                                 scenarios=args.scenarios, as_json=args.json)
 
 
 def _dispatch(args) -> int:
@@ -338,6 +359,8 @@ def _cmd_report(args, cfg) -> int:
 
 
 def _cmd_bench(args, cfg) -> int:
+    if args.bench_command == "profile":
+        return _cmd_bench_profile(args, cfg)
     if args.bench_command == "sweep":
         from .runner.bench.sweep import bench_sweep_command
 

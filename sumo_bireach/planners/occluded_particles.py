@@ -13,13 +13,14 @@ particle is in.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from .base import Command, Observation, Planner
 from .shared.conflicts import candidate_zones
 from .shared.desired import desired_for
+from .shared.explain import LazyExplain
 from .shared.lane_visibility import PathVisibility, path_visibility
 from .shared.overlap import OverlapTable, overlap_tables
 from .shared.particles import (
@@ -120,6 +121,12 @@ def count_overlaps(near: NearTable, s_o: np.ndarray, v_o: np.ndarray, chunk: int
     return counts
 
 
+def _phantoms_xy(phantoms: list[tuple[object, np.ndarray]]) -> np.ndarray:
+    """Map coordinates (K, 2) of the phantoms of every table, m."""
+    xy = [mv.path.xy(s_o).reshape(-1, 2) for mv, s_o in phantoms]
+    return np.concatenate(xy) if xy else np.zeros((0, 2))
+
+
 class OccludedParticlesPlanner(Planner):
     """Yu et al. 2019 baseline; see the module docstring."""
 
@@ -155,21 +162,29 @@ class OccludedParticlesPlanner(Planner):
         # phantoms over every occluded stretch of every conflicting movement
         hits = np.zeros(n, dtype=np.int64)
         n_phantoms = 0
-        ph_xy = []
+        phantoms = []  # (movement, centres) per table, for the explanation
         near: dict[int, NearTable] = {}  # per table, looked up only when something is on it
 
-        traj: tuple[np.ndarray, np.ndarray] | None = None  # built on first use
+        traj: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # built on first use
 
         def near_of(i: int) -> NearTable:
             nonlocal traj
             if traj is None:
                 # the trajectories up to T, sampled at most _CHECK_DT_S apart: "never
-                # overlaps" is tested at every sample (the last one is x_e(T))
-                tau = t[:, None] * np.linspace(0.0, 1.0, m)[None, :]
-                s_traj, _ = frs_const_accel(s0[:, None], v0[:, None], a[:, None], tau, v_max)
-                traj = (s_traj, tau)
+                # overlaps" is tested at every sample (the first one is x_e(0) = s0, the last
+                # one x_e(T)); only of the particles that may reach some table's ego extent
+                # (near_table would pass over the others)
+                e_lo = min(tb.ego_extent[0] for tb in tables)
+                e_hi = max(tb.ego_extent[1] for tb in tables)
+                rows = np.flatnonzero((s_e >= e_lo) & (s0 < e_hi))
+                tau = t[rows, None] * np.linspace(0.0, 1.0, m)[None, :]
+                s_traj, _ = frs_const_accel(s0[rows, None], v0[rows, None], a[rows, None], tau,
+                                            v_max)
+                traj = (rows, s_traj, tau)
             if i not in near:
-                near[i] = near_table(tables[i], *traj)
+                rows, s_traj, tau = traj
+                nt = near_table(tables[i], s_traj, tau)
+                near[i] = replace(nt, inside=rows[nt.inside], n_particles=n)
             return near[i]
 
         for i, tab in enumerate(tables):
@@ -178,7 +193,7 @@ class OccludedParticlesPlanner(Planner):
             s_o, v_o = sample_phantoms(rng, pv, ocfg.phantoms_per_m, ocfg.speed_min_mps,
                                        ocfg.speed_max_mps)
             n_phantoms += len(s_o)
-            ph_xy.append(mv.path.xy(s_o).reshape(-1, 2))
+            phantoms.append((mv, s_o))
             if len(s_o):
                 hits += count_overlaps(near_of(i), s_o, v_o)
         w_s = 1.0 - hits / n_phantoms if n_phantoms else np.ones(n)
@@ -199,12 +214,9 @@ class OccludedParticlesPlanner(Planner):
         risk = float(1.0 - w_s.min())
         accel, _ = select_action(actions, bcfg.dbscan_eps_mps2, bcfg.dbscan_min_fraction,
                                  bcfg.clusterer, risk > 0.0, u_d, a_min)
-        explain = {
-            "u_d": u_d,
-            "frs_xy": route.path.xy(s_e),
-            "w_s": w_s,
-            "phantoms_xy": np.concatenate(ph_xy) if ph_xy else np.zeros((0, 2)),
-            "n_phantoms": n_phantoms,
-            "risk": risk,
-        }
+        explain = LazyExplain(
+            {"u_d": u_d, "w_s": w_s, "n_phantoms": n_phantoms, "risk": risk},
+            {"frs_xy": lambda: route.path.xy(s_e),
+             "phantoms_xy": lambda: _phantoms_xy(phantoms)},
+            order=("u_d", "frs_xy", "w_s", "phantoms_xy", "n_phantoms", "risk"))
         return Command(accel, risk=risk, explain=explain)
