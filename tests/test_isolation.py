@@ -15,6 +15,7 @@ import json
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -102,12 +103,19 @@ def planners_dir(tmp_path: Path) -> Path:
     return folder
 
 
+def _default_sigint() -> None:
+    """In the child before it runs: Ctrl-C's default action, as in a terminal. A suite started
+    in the background (``cmd &``, nohup) hands its children SIGINT ignored, and Python then
+    never turns SIGINT into KeyboardInterrupt."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _cli(planners_dir: Path, *args: str) -> subprocess.CompletedProcess:
     """The real CLI in a subprocess, with the planners' module importable."""
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(
         [str(planners_dir), *filter(None, [os.environ.get("PYTHONPATH")])]))
     return subprocess.run([sys.executable, "-m", "sumo_bireach.cli", *args], cwd=ROOT,
-                          capture_output=True, text=True, env=env)
+                          capture_output=True, text=True, env=env, preexec_fn=_default_sigint)
 
 
 def _network(tmp_path: Path, buildings: str) -> Path:
