@@ -128,6 +128,13 @@ def test_overlap_tables_never_miss_an_overlap_of_the_footprints(rm, cfg):
         assert np.mean(~near[flagged]) < 0.02
 
 
+def _direct_counts(tab, s_e, tau, s_o, v_o):
+    """The count written out: every particle (row) against every other at every time."""
+    lo, hi = tab.lookup(s_e)
+    pos = s_o[None, None, :] + v_o[None, None, :] * tau[:, :, None]
+    return ((pos >= lo[..., None]) & (pos <= hi[..., None])).any(axis=1).sum(axis=1)
+
+
 @pytest.mark.unit
 def test_count_overlaps_matches_a_direct_count(rm, cfg):
     route = rm.movements[ROUTE]
@@ -141,14 +148,43 @@ def test_count_overlaps_matches_a_direct_count(rm, cfg):
     s_e = rng.uniform(70.0, 125.0, n)[:, None] + 3.0 * tau
     s_o = rng.uniform(80.0, 112.0, k)
     v_o = rng.uniform(4.0, 12.0, k)
-    near = near_table(tab, s_e, tau)
+    near = near_table(tab, s_e.T, tau.T)  # time-major
     assert 0 < len(near.inside) < n
-    got = count_overlaps(near, s_o, v_o, chunk=5000)  # small chunks on purpose
-    lo, hi = tab.lookup(s_e)
-    pos = s_o[None, None, :] + v_o[None, None, :] * tau[:, :, None]
-    direct = ((pos >= lo[..., None]) & (pos <= hi[..., None])).any(axis=1).sum(axis=1)
-    np.testing.assert_array_equal(got, direct)
+    got = count_overlaps(near, s_o, v_o, chunk=5000)  # small blocks on purpose
+    np.testing.assert_array_equal(got, _direct_counts(tab, s_e, tau, s_o, v_o))
     assert 0 < got.max() and (got == 0).any()
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize("seed", range(12))
+def test_count_overlaps_band_prefilter_is_exact(rm, seed):
+    """The band prefilter (others sorted by position, a run per particle) drops only pairs that
+    cannot overlap: the counts equal the direct count on random particles and others, at the
+    band's edges too (others placed exactly where a particle's overlap starts or ends)."""
+    route = rm.movements[ROUTE]
+    tabs = overlap_tables(rm, route, 4.5, 1.8, 4.5, 1.8, 0.5)
+    rng = np.random.default_rng(100 + seed)
+    tab = tabs[seed % len(tabs)]
+    e_lo, e_hi = tab.ego_extent
+    n, m = int(rng.integers(1, 400)), int(rng.integers(2, 20))
+    tau = rng.uniform(0.0, 2.0, n)[:, None] * np.linspace(0.0, 1.0, m)[None, :]
+    s_e = rng.uniform(e_lo - 20.0, e_hi + 5.0, n)[:, None] + rng.uniform(0.0, 12.0, n)[:, None] \
+        * tau
+    near = near_table(tab, s_e.T, tau.T)
+    has = tab.lo <= tab.hi
+    o_lo, o_hi = float(tab.lo[has].min()), float(tab.hi[has].max())
+    k = int(rng.integers(1, 300))
+    v_o = rng.uniform(0.0, 15.0, k) if seed % 3 else np.full(k, 9.0)  # one speed, too
+    s_o = rng.uniform(o_lo - 30.0, o_hi + 5.0, k)
+    # others exactly on an interval's end at t = 0 (tau = 0: pos = s_o)
+    lo0, hi0 = tab.lookup(s_e[:, 0])
+    ends = np.concatenate([lo0[lo0 <= hi0], hi0[lo0 <= hi0]])
+    if len(ends):
+        pick = rng.integers(0, len(ends), min(k, 20))
+        s_o[:len(pick)] = ends[pick]
+    chunk = int(rng.choice([m, 50 * m, 1 << 21]))  # one pair per block, some, all at once
+    got = count_overlaps(near, s_o, v_o, chunk=chunk)
+    np.testing.assert_array_equal(got, _direct_counts(tab, s_e, tau, s_o, v_o))
 
 
 # --- the planner on the synthetic geometry (no SUMO simulation) ------------------------------

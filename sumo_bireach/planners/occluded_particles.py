@@ -17,6 +17,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .._arrays import ramp
 from .base import Command, Observation, Planner
 from .shared.conflicts import candidate_zones
 from .shared.desired import desired_for
@@ -62,13 +63,13 @@ def sample_phantoms(rng: np.random.Generator, pv: PathVisibility, per_m: float, 
 class NearTable:
     """The ego particles whose trajectories come within one table's ego extent, with their
     overlap intervals: the part of ``count_overlaps`` that does not depend on the others, done
-    once per table and plan."""
+    once per table and plan. Time-major: one row per sample time, one column per particle."""
 
     table: OverlapTable
     inside: np.ndarray  # (n,) indices of those particles
-    lo: np.ndarray  # (n, M) m
-    hi: np.ndarray  # (n, M) m
-    tau: np.ndarray  # (n, M) s
+    lo: np.ndarray  # (M, n) m
+    hi: np.ndarray  # (M, n) m
+    tau: np.ndarray  # (M, n) s
     n_particles: int
 
 
@@ -77,16 +78,21 @@ def near_table(table: OverlapTable, s_e: np.ndarray, tau: np.ndarray) -> NearTab
 
     Args:
         table: the zone's overlap table.
-        s_e: ego centre positions (N, M) of each particle at its sample times, nondecreasing
-            along each row (speeds are never negative).
-        tau: the sample times (N, M), s.
+        s_e: ego centre positions (M, N) of each particle (a column) at its sample times (the
+            rows), nondecreasing down each column (speeds are never negative).
+        tau: the sample times (M, N), s, nonnegative.
     """
     e_lo, e_hi = table.ego_extent
     # a lookup is finite only for ego centres in [e_lo, e_hi); other particles never overlap
-    cand = np.flatnonzero((s_e[:, -1] >= e_lo) & (s_e[:, 0] < e_hi))
-    lo, hi = table.lookup(s_e[cand])
-    reach = np.any(lo <= hi, axis=1)
-    return NearTable(table, cand[reach], lo[reach], hi[reach], tau[cand[reach]], len(s_e))
+    cand = np.flatnonzero((s_e[-1] >= e_lo) & (s_e[0] < e_hi))
+    lo, hi = table.lookup(s_e[:, cand])
+    reach = np.any(lo <= hi, axis=0)
+    return NearTable(table, cand[reach], lo[:, reach], hi[:, reach], tau[:, cand[reach]],
+                     s_e.shape[1])
+
+
+# Slack (m) of the band prefilter in count_overlaps: far above the rounding of pos = s + v·tau.
+_BAND_SLACK_M = 1e-6
 
 
 def count_overlaps(near: NearTable, s_o: np.ndarray, v_o: np.ndarray, chunk: int = 1 << 21
@@ -96,7 +102,7 @@ def count_overlaps(near: NearTable, s_o: np.ndarray, v_o: np.ndarray, chunk: int
     Args:
         near: the particles near the table (``near_table``).
         s_o, v_o: the others' centres at time 0 (K,) m and speeds (K,) m/s.
-        chunk: bound on the (particles x times x others) block evaluated at once.
+        chunk: bound on the (times x (particle, other) pairs) block evaluated at once.
 
     Returns:
         (N,) int: for each particle, the number of others overlapping it at one of its times.
@@ -105,19 +111,40 @@ def count_overlaps(near: NearTable, s_o: np.ndarray, v_o: np.ndarray, chunk: int
     inside, lo, hi, tau = near.inside, near.lo, near.hi, near.tau
     if not len(inside) or not len(s_o):
         return counts
-    # only others that can be within the overlap range at some sampled time
-    finite = lo <= hi
-    t_max = float(tau.max())
-    keep = (s_o <= hi[finite].max()) & (s_o + v_o * t_max >= lo[finite].min())
-    s_o, v_o = s_o[keep], v_o[keep]
-    if not len(s_o):
-        return counts
-    step = max(1, chunk // (len(s_o) * tau.shape[1]))
-    for k0 in range(0, len(inside), step):
-        sl = slice(k0, k0 + step)
-        pos = s_o + v_o * tau[sl, :, None]  # (n, M, K)
-        hit = (pos >= lo[sl, :, None]) & (pos <= hi[sl, :, None])
-        counts[inside[sl]] = np.count_nonzero(hit.any(axis=1), axis=1)
+    # Other k overlaps particle i at time m when lo[m, i] <= s_k + v_k tau[m, i] <= hi[m, i],
+    # so only if s_k lies in the particle's band [min_m(lo - v_max tau), max_m(hi - v_min tau)]
+    # (widened by a slack against rounding): with the others sorted by s, a run of them. The
+    # test itself is then made, as written, on those (particle, other) pairs only.
+    order = np.argsort(s_o)
+    s_o, v_o = s_o[order], v_o[order]
+    first = np.min(lo - float(v_o.max()) * tau, axis=0)
+    first -= _BAND_SLACK_M
+    last = np.max(hi - float(v_o.min()) * tau, axis=0)
+    last += _BAND_SLACK_M
+    start = np.searchsorted(s_o, first, "left")
+    n_pairs = np.searchsorted(s_o, last, "right")
+    n_pairs -= start
+    np.maximum(n_pairs, 0, out=n_pairs)
+    end = np.cumsum(n_pairs)
+    per_block = max(1, chunk // lo.shape[0])
+    out = np.zeros(len(inside), dtype=np.int64)
+    i0 = 0
+    while i0 < len(inside):
+        base = int(end[i0 - 1]) if i0 else 0
+        i1 = max(i0 + 1, int(np.searchsorted(end, base + per_block, "right")))
+        i1 = min(i1, len(inside))
+        n_blk = int(end[i1 - 1]) - base
+        if n_blk:
+            cnt = n_pairs[i0:i1]
+            col = np.repeat(ramp(i1 - i0), cnt)  # the pair's particle, within the block
+            # the pair's other: start of its particle's run + its place in the run
+            k = ramp(n_blk) + np.repeat(start[i0:i1] - (end[i0:i1] - cnt - base), cnt)
+            pos = s_o[k] + v_o[k] * tau[:, i0:i1].take(col, axis=1)  # (M, pairs)
+            hit = pos >= lo[:, i0:i1].take(col, axis=1)
+            hit &= pos <= hi[:, i0:i1].take(col, axis=1)
+            out[i0:i1] = np.bincount(col[hit.any(axis=0)], minlength=i1 - i0)
+        i0 = i1
+    counts[inside] = out
     return counts
 
 
@@ -177,8 +204,9 @@ class OccludedParticlesPlanner(Planner):
                 e_lo = min(tb.ego_extent[0] for tb in tables)
                 e_hi = max(tb.ego_extent[1] for tb in tables)
                 rows = np.flatnonzero((s_e >= e_lo) & (s0 < e_hi))
-                tau = t[rows, None] * np.linspace(0.0, 1.0, m)[None, :]
-                s_traj, _ = frs_const_accel(s0[rows, None], v0[rows, None], a[rows, None], tau,
+                # time-major (M, rows), as near_table wants them
+                tau = np.linspace(0.0, 1.0, m)[:, None] * t[None, rows]
+                s_traj, _ = frs_const_accel(s0[None, rows], v0[None, rows], a[None, rows], tau,
                                             v_max)
                 traj = (rows, s_traj, tau)
             if i not in near:
