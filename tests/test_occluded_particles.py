@@ -289,3 +289,37 @@ def test_overlap_lookup_is_the_table_entry_inside_and_no_overlap_outside(rm):
     want_lo = np.where(inside, tab.lo[np.clip(k, 0, n - 1)], np.inf)
     want_hi = np.where(inside, tab.hi[np.clip(k, 0, n - 1)], -np.inf)
     assert lo.ravel().tobytes() == want_lo.tobytes() and hi.ravel().tobytes() == want_hi.tobytes()
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize("seed", range(6))
+def test_lookup_and_near_table_match_the_plain_formulation(rm, seed):
+    """The padded one-gather lookup and the near table built on it equal the plain formulation
+    (floor, inside mask, clipped gather, where) bit for bit, on random positions around and on
+    the cell edges of every table, and on random particles."""
+    rng = np.random.default_rng(seed)
+    route = rm.movements[ROUTE]
+    for tab in overlap_tables(rm, route, 4.5, 1.8, 4.5, 1.8, 0.5):
+        n = len(tab.lo)
+        s = tab.ego_s0 + GRID_M * np.concatenate([rng.uniform(-5, n + 5, 500),
+                                                  rng.integers(-3, n + 3, 100)])
+        k = np.floor((s - tab.ego_s0) / GRID_M).astype(np.int64)
+        inside = (k >= 0) & (k < n)
+        want_lo = np.where(inside, tab.lo[np.clip(k, 0, n - 1)], np.inf)
+        want_hi = np.where(inside, tab.hi[np.clip(k, 0, n - 1)], -np.inf)
+        lo, hi = tab.lookup(s)
+        assert lo.tobytes() == want_lo.tobytes() and hi.tobytes() == want_hi.tobytes()
+        e_lo, e_hi = tab.ego_extent
+        if not np.isfinite(e_lo):
+            continue
+        m, p = 16, 300
+        tau = np.linspace(0.0, 1.0, m)[:, None] * rng.uniform(0.0, 1.5, p)[None, :]
+        s_e = rng.uniform(e_lo - 15.0, e_hi + 2.0, p)[None, :] + rng.uniform(0, 12, p) * tau
+        near = near_table(tab, s_e, tau)
+        cand = np.flatnonzero((s_e[-1] >= e_lo) & (s_e[0] < e_hi))
+        r_lo, r_hi = tab.lookup(s_e[:, cand])
+        reach = np.any(r_lo <= r_hi, axis=0)
+        np.testing.assert_array_equal(near.inside, cand[reach])
+        assert near.lo.tobytes() == r_lo[:, reach].tobytes()
+        assert near.hi.tobytes() == r_hi[:, reach].tobytes()
+        assert near.tau.tobytes() == tau[:, cand[reach]].tobytes()

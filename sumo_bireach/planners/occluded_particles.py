@@ -85,9 +85,11 @@ def near_table(table: OverlapTable, s_e: np.ndarray, tau: np.ndarray) -> NearTab
     e_lo, e_hi = table.ego_extent
     # a lookup is finite only for ego centres in [e_lo, e_hi); other particles never overlap
     cand = np.flatnonzero((s_e[-1] >= e_lo) & (s_e[0] < e_hi))
-    lo, hi = table.lookup(s_e[:, cand])
-    reach = np.any(lo <= hi, axis=0)
-    return NearTable(table, cand[reach], lo[:, reach], hi[:, reach], tau[:, cand[reach]],
+    cells = table.padded_cells(s_e[:, cand])
+    lo_p, hi_p, has = table.padded
+    reach = np.any(has[cells], axis=0)
+    cells = cells[:, reach]
+    return NearTable(table, cand[reach], lo_p[cells], hi_p[cells], tau[:, cand[reach]],
                      s_e.shape[1])
 
 

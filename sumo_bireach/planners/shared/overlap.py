@@ -40,10 +40,28 @@ class OverlapTable:
 
     def lookup(self, s_e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(lo, hi) for ego centre positions ``s_e`` (any shape); (+inf, -inf) off the table."""
+        lo, hi, _ = self.padded
+        k = self.padded_cells(s_e)
+        return lo[k], hi[k]
+
+    def padded_cells(self, s_e: np.ndarray) -> np.ndarray:
+        """Indices into :attr:`padded` (int64, the shape of ``s_e``) of ego centre positions:
+        cell floor((s - ego_s0) / GRID_M) + 1, and the sentinels 0 and n + 1 off the table."""
         k = np.floor((np.asarray(s_e, dtype=float) - self.ego_s0) / GRID_M).astype(np.int64)
-        inside = (k >= 0) & (k < len(self.lo))
-        kc = np.clip(k, 0, len(self.lo) - 1)
-        return np.where(inside, self.lo[kc], np.inf), np.where(inside, self.hi[kc], -np.inf)
+        np.clip(k, -1, len(self.lo), out=k)
+        k += 1
+        return k
+
+    @functools.cached_property
+    def padded(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(lo, hi, lo <= hi) with one "no overlap" entry (+inf, -inf) before and after the
+        table, indexed by :meth:`padded_cells`: a lookup is then one gather."""
+        lo = np.concatenate([[np.inf], self.lo, [np.inf]])
+        hi = np.concatenate([[-np.inf], self.hi, [-np.inf]])
+        out = (lo, hi, lo <= hi)
+        for arr in out:
+            arr.setflags(write=False)
+        return out
 
     @functools.cached_property
     def ego_extent(self) -> tuple[float, float]:
