@@ -312,12 +312,21 @@ def _plans_clear_by_definition(s, t, gates, agents, s0, v0, clear_s, observed_cl
     return ~bad
 
 
+@pytest.mark.parametrize("by_zone", [True, False])
+@pytest.mark.parametrize("monotone", [True, False])
 @pytest.mark.parametrize("seed", range(4))
-def test_plans_clear_agrees_with_its_definition_on_random_plans(rm, seed):
-    """The vectorised check (all zones at once, the upper ends of the overlap intervals only
-    where observed vehicles need them) decides exactly as the definition does, on every gate of
-    a real network's busiest routes, for random plans, phantoms and observed vehicles."""
+def test_plans_clear_agrees_with_its_definition_on_random_plans(rm, seed, monotone, by_zone,
+                                                                monkeypatch):
+    """The check (per zone only the plans and the steps that come within its reach, the upper
+    ends of the overlap intervals only where observed vehicles need them) decides exactly as the
+    definition does, on every gate of a real network's busiest routes, for random plans,
+    phantoms and observed vehicles; also for plans that go back and forth (the windows assume
+    no monotonicity) and with the gates' own clearing points (the defaults). Both ways (zone
+    by zone, all zones at once) are checked."""
+    from sumo_bireach.planners.shared import gates as gates_mod
     from sumo_bireach.planners.shared.gates import plans_clear
+
+    monkeypatch.setattr(gates_mod, "BY_ZONE_MIN_POINTS", 0 if by_zone else 1 << 60)
 
     rng = np.random.default_rng(seed)
     outcomes = np.zeros(2, dtype=int)  # plans found not clear, clear
@@ -335,7 +344,10 @@ def test_plans_clear_agrees_with_its_definition_on_random_plans(rm, seed):
         v0 = float(rng.choice([0.0, rng.uniform(0.0, 12.0)]))
         acc = rng.uniform(-6.0, 2.5, size=(3, 12, 1))
         s = s0 + np.maximum(v0 * t + 0.5 * acc * t * t, 0.0)
-        s = np.maximum.accumulate(s, axis=-1)
+        if monotone:
+            s = np.maximum.accumulate(s, axis=-1)
+        else:  # jitter back and forth by up to two cells
+            s = s + rng.uniform(-0.5, 0.5, s.shape)
         agents = []
         for g in gates:
             ag = Agents(float(rng.uniform(g.other_in_s - 40.0, g.other_in_s)) if rng.random() < 0.7
@@ -350,6 +362,9 @@ def test_plans_clear_agrees_with_its_definition_on_random_plans(rm, seed):
                     [clear[k] for k in sel], [observed_clear[k] for k in sel])
             want = _plans_clear_by_definition(s, t, *args)
             assert np.array_equal(plans_clear(s, t, *args), want)
+            own = [gates[k].clear_s for k in sel]
+            assert np.array_equal(plans_clear(s, t, *args[:4]),
+                                  _plans_clear_by_definition(s, t, *args[:4], own, own))
             outcomes += np.bincount(want.ravel().astype(int), minlength=2)
     assert outcomes.min() > 20  # both verdicts, many times
 
@@ -383,3 +398,28 @@ def test_leading_edges_of_all_zones_at_once_equal_each_path_visibility(rm_open):
         want = [path_visibility(vis, g.zone.other, 0.5).leading_edge(s)
                 for g, s in zip(active, s_before, strict=True)]
         assert got == want
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize("by_zone", [True, False])
+def test_plans_clear_checks_the_step_into_a_zone_that_ends_past_its_clearing_point(
+        rm, by_zone, monkeypatch):
+    """A plan that jumps within one step from short of a zone's reach to past its clearing point
+    is caught on that step (its end is in reach while its start is before clearing): the
+    per-zone window of steps starts one step before the first time in reach."""
+    from sumo_bireach.planners.shared import gates as gates_mod
+    from sumo_bireach.planners.shared.gates import plans_clear, reach_cells
+
+    monkeypatch.setattr(gates_mod, "BY_ZONE_MIN_POINTS", 0 if by_zone else 1 << 60)
+    route = next(r for r in rm.movements.values()
+                 if gates_for_route(rm, r, 4.5, 1.8, 4.5, 1.8, 0.5))
+    gate = gates_for_route(rm, route, 4.5, 1.8, 4.5, 1.8, 0.5)[0]
+    k_a, _ = (int(x[0]) for x in reach_cells((gate,)))
+    s_in = (k_a + 0.5) * GRID_M  # in reach at t = 0.1 s
+    s = np.array([[[s_in - 10.0, s_in - 10.0, s_in]]])  # (1, 1, 3)
+    t = np.array([0.0, 0.05, 0.1])
+    agents = [Agents(gate.other_last_s + 50.0, 10.0)]  # the phantom set is already everywhere
+    args = ([gate], agents, float(s[0, 0, 0]), 5.0, [s_in - 0.01], [s_in - 0.01])
+    want = _plans_clear_by_definition(s, t, *args)
+    assert not want.any()  # the definition: not clear
+    assert np.array_equal(plans_clear(s, t, *args), want)
