@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -56,6 +58,26 @@ def _one_rectangle(center: np.ndarray, heading: np.ndarray, length: float, width
     x, y = float(center[0]), float(center[1])
     xm, xp, ym, yp = x - p, x + p, y - r, y + r
     return np.array([[xm + q, ym - u], [xp + q, yp - u], [xp - q, yp + u], [xm - q, ym + u]])
+
+
+def corners_of_poses(x: Sequence[float], y: Sequence[float], heading: Sequence[float],
+                     length: Sequence[float], width: Sequence[float]) -> np.ndarray:
+    """:func:`rectangle_corners` of a few rectangles given as sequences of floats, (N, 4, 2),
+    bit for bit: cos and sin in one array call each (the array path's), the rest in Python
+    floats with the roundings of :func:`_one_rectangle`. Cheaper than the array path for the
+    handful of vehicles of one simulation step."""
+    n = len(x)
+    if n == 0:
+        return np.zeros((0, 4, 2))
+    h = np.array(heading, dtype=float)
+    cos, sin = np.cos(h).tolist(), np.sin(h).tolist()
+    out: list[float] = []
+    for xi, yi, c, s, le, wi in zip(x, y, cos, sin, length, width, strict=True):
+        hl, hw = 0.5 * le, 0.5 * wi
+        p, q, r, u = c * hl, s * hw, s * hl, c * hw
+        xm, xp, ym, yp = xi - p, xi + p, yi - r, yi + r
+        out += (xm + q, ym - u, xp + q, yp - u, xp - q, yp + u, xm - q, ym + u)
+    return np.array(out).reshape(n, 4, 2)
 
 
 def _axes(corners: np.ndarray) -> np.ndarray:

@@ -23,7 +23,7 @@ import shapely
 
 from ...config import Config
 from ...errors import BireachError
-from ...geometry.footprint import overlap_matrix, rectangle_corners
+from ...geometry.footprint import corners_of_poses, overlap_matrix
 from ...geometry.visibility import Visibility, compute_visibility
 from ...network import RoadMap
 from ...planners.base import Command, EgoObs, Observation, TrueVehicle, VehicleObs
@@ -83,15 +83,14 @@ def _ego_obs(st: VehicleState, s_m: float, accel: float) -> EgoObs:
                   heading_rad=st.heading_rad, length_m=st.length_m, width_m=st.width_m)
 
 
-def _corners(st: VehicleState) -> np.ndarray:
-    return rectangle_corners(np.array([st.x_m, st.y_m]), st.heading_rad, st.length_m, st.width_m)
-
-
-def _all_corners(states: tuple[VehicleState, ...]) -> np.ndarray:
-    if not states:
-        return np.zeros((0, 4, 2))
-    arr = np.array([(s.x_m, s.y_m, s.heading_rad, s.length_m, s.width_m) for s in states])
-    return rectangle_corners(arr[:, :2], arr[:, 2], arr[:, 3], arr[:, 4])
+def _footprints(ego: VehicleState, others: tuple[VehicleState, ...]
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """The ego's footprint (4, 2) and the others' (M, 4, 2), in one go."""
+    every = (ego, *others)
+    corners = corners_of_poses([v.x_m for v in every], [v.y_m for v in every],
+                               [v.heading_rad for v in every], [v.length_m for v in every],
+                               [v.width_m for v in every])
+    return corners[0], corners[1:]
 
 
 def _half_diag(st: VehicleState) -> float:
@@ -389,7 +388,8 @@ class _Loop:
         accel = 0.0 if self._prev_speed is None else (st.speed_mps - self._prev_speed) / dt
         self._prev_speed = st.speed_mps
         self.speeds.append(st.speed_mps)
-        return _Ego(st, s_e, accel, _corners(st), _all_corners(snap.others))
+        ego_c, others_c = _footprints(st, snap.others)
+        return _Ego(st, s_e, accel, ego_c, others_c)
 
     def end(self, snap: WorldSnapshot, ego: _Ego | None) -> EpisodeEnd | None:
         """Goal, collision or timeout at this step; None: the episode goes on. Updates the
