@@ -384,9 +384,11 @@ def test_invalid_input():
 
 
 def _general_path(x, eps, min_samples) -> np.ndarray:
-    """dbscan_1d with the ascending fast path switched off (the pre-existing implementation)."""
+    """dbscan_1d with the fast paths (ascending, and sorted for any order) switched off (the
+    pre-existing implementation)."""
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(dbscan1d_module, "_dbscan_ascending", lambda *args: None)
+        mp.setattr(dbscan1d_module, "_dbscan_sorted", lambda *args: None)
         return dbscan_1d(x, eps, min_samples)
 
 
@@ -539,3 +541,45 @@ def test_ascending_fast_path_edge_cases():
     ):
         with pytest.raises(ValueError, match="finite"):
             dbscan_1d(bad, EPS, 3)
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize("kind", FAST_KINDS)
+def test_sorted_path_on_shuffled_input_matches_general_path_and_sklearn(kind):
+    """Input in any order (occluded-particles' resampled actions) is sorted and labelled on the
+    ascending path, its clusters renumbered by their first core point's index: the same labels
+    as the general path (and sklearn), border points between two clusters included."""
+    rng = np.random.default_rng(500 + FAST_KINDS.index(kind))
+    decided = 0
+    for trial in range(300):
+        n = int(rng.integers(12, 3001)) if trial % 3 else int(rng.integers(12, 200))
+        eps = float(rng.choice([0.2, 0.2, 0.1, 0.05, 0.25, 0.3, 1.0]))
+        x = _near_ties(rng, n, eps) if kind == "near_ties" else _resampled(rng, n, kind)
+        x = x[rng.permutation(n)] if trial % 4 else x[::-1].copy()  # descending, too
+        if not (x[1:] < x[:-1]).any():
+            continue  # ascending after all: not this path
+        ms = _random_min_samples(rng, x, eps)
+        want = _general_path(x, eps, ms)
+        sorted_path = dbscan1d_module._dbscan_sorted(x, eps, float(ms))
+        if sorted_path is not None:
+            decided += 1
+            assert sorted_path.dtype == np.intp
+            assert np.array_equal(sorted_path, want), (kind, n, eps, ms)
+        assert np.array_equal(dbscan_1d(x, eps, ms), want)
+        if trial % 10 == 0:
+            assert_same(x, eps, ms)
+    assert decided > (200 if kind in ("continuous", "sparse") else 0)
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize("right_first", [False, True])
+def test_sorted_path_gives_a_shared_border_point_the_smaller_label(right_first):
+    """Cluster B (right of A) listed first is cluster 0: the border point between them is
+    then B's, not A's as in sorted order."""
+    a, b, border, noise = _bridge(pad=True)
+    x = np.array((b + border + a + noise) if right_first else (a + border + b + noise))
+    got = dbscan1d_module._dbscan_sorted(x, EPS, 4.0)
+    assert got is not None
+    assert np.array_equal(got, assert_same(x, EPS, 4))
+    i_border = len(b) if right_first else len(a)
+    assert got[i_border] == 0  # the cluster listed first claims it

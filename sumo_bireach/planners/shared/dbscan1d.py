@@ -56,6 +56,12 @@ pairwise-distances-reduction RadiusNeighbors), and how it is reproduced here
   Whenever a certificate fails (exact ties, e.g. on grid data) it hands over to the
   general route, so the labels are the same either way.
 
+* Unweighted input in any order with n >= 12 (occluded-particles' resampled actions) is
+  sorted and takes the same route (``_dbscan_sorted``); its clusters are then renumbered
+  by the smallest original index of a core point, and a border point shared by two
+  clusters takes the smaller of the two new labels.  Where the ascending route defers,
+  the general route decides.
+
 ``min_samples`` may be any real (e.g. ``100.0`` or ``0.05 * N``); sklearn's parameter
 validation only accepts integers, and ``dbscan_1d_sklearn`` skips that validation for
 non-integers, where ``DBSCAN.fit`` itself performs the same ``>=`` comparison.
@@ -238,18 +244,25 @@ def _fix_upper_bounds(u: np.ndarray, hi: np.ndarray, r2: float, sub: np.ndarray)
     hi[sub] = h
 
 
-def _dbscan_ascending(x: np.ndarray, eps: float, min_samples: float) -> np.ndarray | None:
-    """Fast path for ascending, finite, unweighted ``x`` with n > 11 (bireach's call).
+class _Spans(NamedTuple):
+    """The clusters of ascending input, left to right (see :func:`_ascending_spans`)."""
 
-    Works on the n points directly: duplicates get identical neighbourhood ranges, so they
-    need no special care.  Returns None, leaving the decision to the general path, when it
-    cannot certify its neighbourhood ranges -- a point within a few ulps (of max|x|) of a
-    range boundary (exact ties, e.g. grid data), or magnitudes too large relative to ``eps``
-    -- or when there are more than ``_MAX_LOOP_CLUSTERS`` clusters.
-    """
+    core: np.ndarray  # positions of the core points
+    split: np.ndarray  # i where cluster boundaries fall between core[i] and core[i + 1]
+    hi: np.ndarray  # per core point, one past its last neighbour
+    rank: np.ndarray  # (2n,): rank[n + j] - j is the first neighbour of point j
+
+
+_NO_SPANS = _Spans(*(np.zeros(0, dtype=np.intp) for _ in range(4)))  # all noise
+
+
+def _ascending_spans(x: np.ndarray, eps: float, min_samples: float) -> _Spans | None:
+    """The certified neighbourhoods and clusters of ascending, finite, unweighted ``x`` with
+    n > 11: the clusters' core points and spans (:class:`_Spans`; no core point: all noise),
+    or None where it cannot certify them (see :func:`_dbscan_ascending`)."""
     n = x.shape[0]
     if not min_samples <= n:  # a neighbourhood holds at most n points (also catches NaN)
-        return np.full(n, -1, dtype=np.intp)
+        return _NO_SPANS
     # Counts are integers: count >= min_samples iff count >= ceil(min_samples); every point
     # counts itself, so min_samples <= 1 makes every point core.
     min_count = math.ceil(max(min_samples, 1.0))
@@ -293,13 +306,30 @@ def _dbscan_ascending(x: np.ndarray, eps: float, min_samples: float) -> np.ndarr
     # neighbour count of k (itself included) is hi[k] - lo[k] = rank[k] - rank[n + k].
     core = np.flatnonzero(rank[:n] - rank[n:] >= min_count)  # positions of the core points
     if core.size == 0:
-        return np.full(n, -1, dtype=np.intp)
+        return _NO_SPANS
     # Consecutive core points c < c' are in one cluster iff they are neighbours, i.e.
     # hi[c] > c' (and then so are all points between them); a cluster ends at each split.
     h = hi[core]
     split = np.flatnonzero(h[:-1] <= core[1:])
     if split.size >= _MAX_LOOP_CLUSTERS:  # many tiny clusters: the vectorised path is faster
         return None
+    return _Spans(core, split, h, rank)
+
+
+def _dbscan_ascending(x: np.ndarray, eps: float, min_samples: float) -> np.ndarray | None:
+    """Fast path for ascending, finite, unweighted ``x`` with n > 11 (bireach's call).
+
+    Works on the n points directly: duplicates get identical neighbourhood ranges, so they
+    need no special care.  Returns None, leaving the decision to the general path, when it
+    cannot certify its neighbourhood ranges -- a point within a few ulps (of max|x|) of a
+    range boundary (exact ties, e.g. grid data), or magnitudes too large relative to ``eps``
+    -- or when there are more than ``_MAX_LOOP_CLUSTERS`` clusters.
+    """
+    spans = _ascending_spans(x, eps, min_samples)
+    if spans is None or spans.core.size == 0:
+        return None if spans is None else np.full(x.shape[0], -1, dtype=np.intp)
+    n = x.shape[0]
+    core, split, h, rank = spans
     # Cluster i spans [lo of its first core, hi of its last core): every point in there is
     # within eps of one of its core points (neighbourhoods are intervals), and no other
     # point is.  Clusters are numbered left to right (sklearn meets their cores in index
@@ -313,6 +343,41 @@ def _dbscan_ascending(x: np.ndarray, eps: float, min_samples: float) -> np.ndarr
         lo_first = int(rank[n + first]) - first
         labels[max(lo_first, end) : stop] = label
         end = stop
+    return labels
+
+
+def _dbscan_sorted(x: np.ndarray, eps: float, min_samples: float) -> np.ndarray | None:
+    """Unweighted, finite ``x`` in any order with n > 11 (occluded-particles' call): the
+    ascending path's clusters of the sorted copy, renumbered as sklearn numbers them (by the
+    smallest original index of a core point, :func:`_cluster_numbers`); a border point between
+    two clusters takes the smaller of their labels. None where the ascending path defers.
+
+    Duplicates need no stable sort: equal values share neighbourhood, core status and label.
+    """
+    n = x.shape[0]
+    order = np.argsort(x)
+    spans = _ascending_spans(x[order], eps, min_samples)
+    if spans is None or spans.core.size == 0:
+        return None if spans is None else np.full(n, -1, dtype=np.intp)
+    core, split, h, rank = spans
+    # cluster i holds the core points core[starts[i] : starts[i + 1]]
+    starts = np.concatenate(([0], split + 1))
+    first_index = np.minimum.reduceat(order[core], starts)
+    number = np.empty(len(starts), dtype=np.intp)
+    number[np.argsort(first_index)] = ramp(len(starts))
+    firsts = core[starts].tolist()
+    ends = [*h[split].tolist(), int(h[-1])]
+    sorted_labels = np.full(n, -1, dtype=np.intp)
+    end = 0
+    prev = -1
+    for label, first, stop in zip(number.tolist(), firsts, ends, strict=True):
+        lo_first = int(rank[n + first]) - first
+        if lo_first < end:  # border points of both this cluster and the previous one
+            sorted_labels[lo_first:end] = min(prev, label)
+        sorted_labels[max(lo_first, end) : stop] = label
+        end, prev = stop, label
+    labels = np.empty(n, dtype=np.intp)
+    labels[order] = sorted_labels
     return labels
 
 
@@ -520,6 +585,10 @@ def dbscan_1d(
         raise ValueError("x must be finite")
     if n <= _BRUTE_MAX_N:
         return _dbscan_small(x, eps, min_samples, w)
+    if w is None and (x[1:] < x[:-1]).any():  # in any order: sort, then the ascending path
+        labels = _dbscan_sorted(x, eps, min_samples)
+        if labels is not None:
+            return labels
     return _dbscan_general(x, eps, min_samples, w)
 
 
