@@ -423,3 +423,36 @@ def test_plans_clear_checks_the_step_into_a_zone_that_ends_past_its_clearing_poi
     want = _plans_clear_by_definition(s, t, *args)
     assert not want.any()  # the definition: not clear
     assert np.array_equal(plans_clear(s, t, *args), want)
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize("seed", range(6))
+def test_plan_positions_and_candidates_equal_their_plain_formulation(seed):
+    """The plans assembled in place equal np.stack of np.where's (bit for bit), and the
+    candidate set equals np.unique(np.append(grid, u_d)), on random states and u_d (on the
+    grid, between its points, beyond it, zeros of either sign)."""
+    from sumo_bireach.planners.leading_edge import candidates_with, plan_positions
+    from sumo_bireach.planners.shared.particles import frs_const_accel
+
+    rng = np.random.default_rng(seed)
+    grid = np.linspace(-6.0, 2.5, 43)
+    for _ in range(40):
+        u_d = float(rng.choice([rng.uniform(-8.0, 4.0), rng.choice(grid), 0.0, -0.0]))
+        want = np.unique(np.append(grid, u_d))
+        got = candidates_with(grid, u_d)
+        assert got.tobytes() == want.tobytes()
+        assert candidates_with(grid[::-1].copy(), u_d).tobytes() == want.tobytes()
+        s0, v0 = float(rng.uniform(0.0, 100.0)), float(rng.uniform(0.0, 14.0))
+        t = np.arange(0.0, 10.0 + 0.025, 0.05) if rng.random() < 0.5 else \
+            np.sort(rng.uniform(0.0, 10.0, 50))
+        dt = float(rng.choice([0.1, 0.05, 0.3]))
+        go = None if rng.random() < 0.5 else float(rng.uniform(-3.0, 2.0))
+        held, _ = frs_const_accel(s0, v0, got[:, None], t[None, :], 15.0)
+        s1, v1 = frs_const_accel(s0, v0, got[:, None], dt, 15.0)
+        tail = np.maximum(t[None, :] - dt, 0.0)
+        g = held if go is None else np.where(
+            t[None, :] <= dt, held, frs_const_accel(s1, v1, np.full_like(s1, go), tail, 15.0)[0])
+        after, _ = frs_const_accel(s1, v1, np.full_like(s1, -6.0), tail, 15.0)
+        plain = np.stack([g, np.where(t[None, :] <= dt, held, after)])
+        plans = plan_positions(s0, v0, got, t, dt, -6.0, 15.0, go_accel=go)
+        assert plans.shape == plain.shape and plans.tobytes() == plain.tobytes()

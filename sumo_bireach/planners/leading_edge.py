@@ -37,14 +37,29 @@ def plan_positions(s0: float, v0: float, cands: np.ndarray, t: np.ndarray, dt: f
     held, _ = frs_const_accel(s0, v0, cands[:, None], t[None, :], v_max)
     s1, v1 = frs_const_accel(s0, v0, cands[:, None], dt, v_max)
     tail = np.maximum(t[None, :] - dt, 0.0)
+    first_step = t <= dt  # held there, in both plans
+    out = np.empty((2, *held.shape))
     if go_accel is None:
-        go = held
+        out[0] = held
     else:
-        go, _ = frs_const_accel(s1, v1, np.full_like(s1, go_accel), tail, v_max)
-        go = np.where(t[None, :] <= dt, held, go)
+        out[0], _ = frs_const_accel(s1, v1, np.full_like(s1, go_accel), tail, v_max)
+        np.copyto(out[0], held, where=first_step)
     a_stop = a_min if stop_accel is None else stop_accel
-    after, _ = frs_const_accel(s1, v1, np.full_like(s1, a_stop), tail, v_max)
-    return np.stack([go, np.where(t[None, :] <= dt, held, after)])
+    out[1], _ = frs_const_accel(s1, v1, np.full_like(s1, a_stop), tail, v_max)
+    np.copyto(out[1], held, where=first_step)
+    return out
+
+
+def candidates_with(grid: np.ndarray, u_d: float) -> np.ndarray:
+    """``np.unique(np.append(grid, u_d))`` for a strictly ascending grid (m/s²): u_d put in its
+    place (no sort); a grid that is not strictly ascending, and a zero u_d on a zero of the
+    grid (two zeros of either sign), go through ``np.unique`` itself."""
+    k = int(np.searchsorted(grid, u_d))
+    if not (grid[1:] > grid[:-1]).all() or (u_d == 0.0 and k < len(grid) and grid[k] == 0.0):
+        return np.unique(np.append(grid, u_d))
+    if k < len(grid) and grid[k] == u_d:
+        return grid.copy()
+    return np.insert(grid, k, u_d)
 
 
 def admissible(s0: float, v0: float, cands: np.ndarray, gates: list[Gate] | tuple[Gate, ...],
@@ -117,12 +132,14 @@ class LeadingEdgePlanner(Planner):
         ec, tr = config.ego, config.traffic
         self._gates = gates_for_route(roadmap, route, ec.length_m, ec.width_m, tr.length_m,
                                       tr.width_m, config.leading_edge.margin_m)
+        self._grid = np.linspace(ec.accel_min_mps2, ec.accel_max_mps2,
+                                 config.leading_edge.n_candidates)
 
     def _plan(self, obs: Observation) -> Command:
         cfg = self.config
         lcfg = cfg.leading_edge
         ego, route, dt = obs.ego, obs.route, obs.step_s
-        a_min, a_max, v_max = cfg.ego.accel_min_mps2, cfg.ego.accel_max_mps2, cfg.ego.speed_max_mps
+        a_min, v_max = cfg.ego.accel_min_mps2, cfg.ego.speed_max_mps
         len_o = cfg.traffic.length_m
         v_ph = lcfg.phantom_speed_mps
         u_d = desired_for(obs, cfg.desired, cfg.ego.accel_min_mps2)
@@ -160,7 +177,7 @@ class LeadingEdgePlanner(Planner):
                 if s_o <= active[k].other_last_s:  # not yet past the zone
                     agents[k].observed.append((s_o, veh.speed_mps))
 
-        cands = np.unique(np.append(np.linspace(a_min, a_max, lcfg.n_candidates), u_d))
+        cands = candidates_with(self._grid, u_d)
         ok = admissible(ego.s_m, ego.speed_mps, cands, active, agents, dt, a_min, v_max)
         ok &= leader_safe(ego.s_m, ego.speed_mps, cands, leaders, ego.length_m, lcfg.margin_m, dt,
                           a_min, v_max)
