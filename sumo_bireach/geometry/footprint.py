@@ -53,19 +53,26 @@ def _one_rectangle(center: np.ndarray, heading: np.ndarray, length: float, width
     roundings: its corner k is (x + c·bx_k) − s·by_k, (y + s·bx_k) + c·by_k with bx_k = ±L/2 and
     by_k = ±W/2, and c·(−L/2) = −(c·L/2) exactly, so each is (x ± p) ∓ q or (y ± r) ∓ u."""
     c, s = float(np.cos(heading)), float(np.sin(heading))
+    return np.array(_corner_floats(float(center[0]), float(center[1]), c, s, length,
+                                   width)).reshape(4, 2)
+
+
+def _corner_floats(x: float, y: float, c: float, s: float, length: float, width: float
+                   ) -> tuple[float, ...]:
+    """The 8 corner coordinates (x0, y0, ..., x3, y3) of one rectangle with cos c and sin s of
+    its heading, in Python floats with the array path's roundings (see :func:`_one_rectangle`)."""
     hl, hw = 0.5 * length, 0.5 * width
     p, q, r, u = c * hl, s * hw, s * hl, c * hw
-    x, y = float(center[0]), float(center[1])
     xm, xp, ym, yp = x - p, x + p, y - r, y + r
-    return np.array([[xm + q, ym - u], [xp + q, yp - u], [xp - q, yp + u], [xm - q, ym + u]])
+    return (xm + q, ym - u, xp + q, yp - u, xp - q, yp + u, xm - q, ym + u)
 
 
 def corners_of_poses(x: Sequence[float], y: Sequence[float], heading: Sequence[float],
                      length: Sequence[float], width: Sequence[float]) -> np.ndarray:
     """:func:`rectangle_corners` of a few rectangles given as sequences of floats, (N, 4, 2),
     bit for bit: cos and sin in one array call each (the array path's), the rest in Python
-    floats with the roundings of :func:`_one_rectangle`. Cheaper than the array path for the
-    handful of vehicles of one simulation step."""
+    floats with the roundings of :func:`_one_rectangle` (:func:`_corner_floats`). Cheaper than
+    the array path for the handful of vehicles of one simulation step."""
     n = len(x)
     if n == 0:
         return np.zeros((0, 4, 2))
@@ -73,10 +80,7 @@ def corners_of_poses(x: Sequence[float], y: Sequence[float], heading: Sequence[f
     cos, sin = np.cos(h).tolist(), np.sin(h).tolist()
     out: list[float] = []
     for xi, yi, c, s, le, wi in zip(x, y, cos, sin, length, width, strict=True):
-        hl, hw = 0.5 * le, 0.5 * wi
-        p, q, r, u = c * hl, s * hw, s * hl, c * hw
-        xm, xp, ym, yp = xi - p, xi + p, yi - r, yi + r
-        out += (xm + q, ym - u, xp + q, yp - u, xp - q, yp + u, xm - q, ym + u)
+        out += _corner_floats(xi, yi, c, s, le, wi)
     return np.array(out).reshape(n, 4, 2)
 
 
