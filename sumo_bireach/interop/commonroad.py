@@ -16,9 +16,9 @@ import logging
 import re
 import sys
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from itertools import pairwise
+from itertools import count, pairwise
 from pathlib import Path
 from typing import Any
 
@@ -275,7 +275,7 @@ def build_export(rm: RoadMap, scenario: Scenario, config: Config) -> CommonRoadE
     from commonroad.scenario.scenario import Tag
 
     route = rm.movements[scenario.ego.movement_id]
-    next_id = _Counter()
+    next_id = count(1).__next__  # ids 1, 2, 3, ... in the order asked for
     comments: dict[int, str] = {}
     lanelets, lanelet_ids = _lanelets(rm, next_id, comments)
     intersection, incomings = _intersection(rm, lanelet_ids, next_id, comments)
@@ -336,23 +336,12 @@ def _location(rm: RoadMap, country: str):
     return Location(geo_name_id=geo_name_id, gps_latitude=float(lat), gps_longitude=float(lon))
 
 
-class _Counter:
-    """Ids 1, 2, 3, ... in the order they are asked for."""
-
-    def __init__(self) -> None:
-        self.last = 0
-
-    def __call__(self) -> int:
-        self.last += 1
-        return self.last
-
-
 def _span(ids) -> str:
     ids = sorted(ids)
     return f"{ids[0]}-{ids[-1]}" if len(ids) > 1 else str(ids[0])
 
 
-def _lanelets(rm: RoadMap, next_id: _Counter, comments: dict[int, str]
+def _lanelets(rm: RoadMap, next_id: Callable[[], int], comments: dict[int, str]
               ) -> tuple[list, dict[str, int]]:
     """The lanelets of every exported lane, with successors, predecessors and same-direction
     neighbours (the lanes of one normal edge, index i + 1 left of index i as in SUMO)."""
@@ -392,7 +381,7 @@ def _lanelets(rm: RoadMap, next_id: _Counter, comments: dict[int, str]
     return out, ids
 
 
-def _intersection(rm: RoadMap, lanelet_ids: dict[str, int], next_id: _Counter,
+def _intersection(rm: RoadMap, lanelet_ids: dict[str, int], next_id: Callable[[], int],
                   comments: dict[int, str]) -> tuple[Any, dict[str, int]]:
     """The centre junction: per incoming edge, its lanes and the first junction lanelet of its
     right, straight and left movements."""
@@ -423,7 +412,7 @@ def _intersection(rm: RoadMap, lanelet_ids: dict[str, int], next_id: _Counter,
     return Intersection(intersection_id, incomings), ids
 
 
-def _buildings(rm: RoadMap, config: Config, next_id: _Counter, comments: dict[int, str]
+def _buildings(rm: RoadMap, config: Config, next_id: Callable[[], int], comments: dict[int, str]
                ) -> list:
     """The occluders as environment obstacles of type building (CommonRoad's schema allows
     buildings there only), one per polygon without holes."""
@@ -441,7 +430,7 @@ def _buildings(rm: RoadMap, config: Config, next_id: _Counter, comments: dict[in
     return out
 
 
-def _vehicles(rm: RoadMap, scenario: Scenario, config: Config, next_id: _Counter,
+def _vehicles(rm: RoadMap, scenario: Scenario, config: Config, next_id: Callable[[], int],
               comments: dict[int, str]) -> tuple[list, dict[str, int]]:
     """The other vehicles as dynamic obstacles (cars) with their constant-speed trajectories."""
     from commonroad.geometry.obstacle_shapes.rect_obstacle_shape import RectObstacleShape
@@ -613,13 +602,12 @@ def export_commonroad_command(targets: Sequence[str | Path], config: Config, *, 
         jobs = _one_job(targets, config, seed, 0 if index is None else index, out, force)
     else:
         jobs = _sweep_jobs(targets, config, seed, index, scenarios, out, force)
-    for job in jobs:
+    for done, job in enumerate(jobs):
         text = export_xml(job.rm, job.scenario, config)
         try:
             job.path.parent.mkdir(parents=True, exist_ok=True)
             atomic_write_text(job.path, text)
         except OSError as exc:
-            done = jobs.index(job)
             raise write_error(exc, job.path, f"the {done} files before it are kept" if done
                               else "") from None
         print(f"wrote {job.path}  {benchmark_id(job.rm, job.scenario)} ({job.rm.name}, root seed "
