@@ -52,7 +52,6 @@ from .planners.shared.lane_visibility import PathVisibility, path_visibility
 from .records import (
     OUTCOMES,
     RESULT_COLUMNS,
-    RUNS_CSV,
     TRACE_COLUMNS,
     is_timing_column,
     strip_timing,
@@ -103,17 +102,15 @@ def run_scenario(target: str | Path, *, planner: str = "bireach", seed: int = 0,
             anything runs.
     """
     from .planners.registry import planner_class
-    from .runner.episode.command import feasibility_plan, resolve_target
-    from .runner.episode.feasibility import check_oracle, feasible_text
+    from .runner.episode.command import prepare_run
+    from .runner.episode.feasibility import feasible_text
 
     planner_class(planner)
     user = config if isinstance(config, Config) else None
     cfg = resolve_config(config, config_sets)
-    sc, rm, cfg = resolve_target(target, seed, index, cfg,
-                                 config_file=None if user is not None else config,
-                                 config_sets=tuple(config_sets), user_config=user)
-    check_oracle([planner], cfg)
-    plan = feasibility_plan(rm, sc, cfg)
+    sc, rm, cfg, plan = prepare_run(target, seed, index, cfg, planner,
+                                    config_file=None if user is not None else config,
+                                    config_sets=tuple(config_sets), user_config=user)
     return run_episode(rm, sc, planner, cfg, record=record, feasible=feasible_text(plan))
 
 
@@ -172,8 +169,6 @@ def read_rows(path: str | Path) -> list[dict[str, str]]:
     Raises:
         InputError: no runs.csv there, or one of another version's columns.
     """
-    p = Path(path)
-    if p.is_dir():
-        gz = p / (RUNS_CSV + ".gz")
-        p = p / RUNS_CSV if (p / RUNS_CSV).is_file() or not gz.is_file() else gz
-    return _read_rows(p)
+    from .runner.analysis.command import find_runs
+
+    return _read_rows(find_runs(Path(path)))

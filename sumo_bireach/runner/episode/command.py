@@ -66,6 +66,21 @@ def feasibility_plan(rm: RoadMap, sc: Scenario, config: Config) -> Plan | None:
     return None
 
 
+def prepare_run(target: str | Path, seed: int, index: int, config: Config, planner: str,
+                config_file: str | Path | None = None, config_sets: Sequence[str] = (),
+                user_config: Config | None = None
+                ) -> tuple[Scenario, RoadMap, Config, Plan | None]:
+    """What ``run`` settles before SUMO starts: the scenario, map and config
+    (:func:`resolve_target`), that ``planner`` may see the truth under that config, and the
+    feasibility plan (:func:`feasibility_plan`)."""
+    from .feasibility import check_oracle
+
+    sc, rm, config = resolve_target(target, seed, index, config, config_file, config_sets,
+                                    user_config)
+    check_oracle([planner], config)
+    return sc, rm, config, feasibility_plan(rm, sc, config)
+
+
 def write_trace(result: EpisodeResult, path: Path) -> None:
     """The per-step trace as CSV, written whole or not at all."""
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -137,11 +152,10 @@ def run_command(target: str | Path, config: Config, *, planner: str, seed: int, 
     """
     planner_class(planner)  # an unknown planner fails before SUMO starts
     outputs.check()
-    sc, rm, config = resolve_target(target, seed, index, config, config_file, config_sets)
-    from .feasibility import check_oracle, feasible_text
+    sc, rm, config, plan = prepare_run(target, seed, index, config, planner, config_file,
+                                       config_sets)
+    from .feasibility import feasible_text
 
-    check_oracle([planner], config)
-    plan = feasibility_plan(rm, sc, config)
     with tempfile.TemporaryDirectory(prefix="sumo-bireach-export-") as tmp:
         extra = fcd_args(Path(tmp) / FCD_FILE) if outputs.export_sumo else ()
         result = run_episode(rm, sc, planner, config, record=outputs.record,
