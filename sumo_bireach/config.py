@@ -268,8 +268,9 @@ class BireachConfig:
 
 @dataclass(frozen=True)
 class BireachPlusConfig:
-    """bireach-plus's commitment gate (SPEC §7): the assumed speed of a hidden vehicle, the
-    creep speed, the comfortable stop that must stay possible before a zone, the margin around
+    """bireach-plus's commitment gate (SPEC §7): the assumed speed of a hidden vehicle (its one
+    knob: lower crosses sooner and risks more; docs/results.md draws the curve), the creep
+    speed, the comfortable stop that must stay possible before a zone, the margin around
     others' footprints, and the candidates and horizon of its checks."""
 
     hidden_speed_mps: float = 6.0
@@ -279,10 +280,23 @@ class BireachPlusConfig:
     n_candidates: int = 9
     horizon_s: float = 7.0
     check_dt_s: float = 0.1
+    # traffic that reacts (SPEC §3): an observed vehicle slower than slow_mps may be speeding
+    # up at start_accel_mps2 (constant traffic drives at traffic.speed_min_mps or more, so there
+    # this never applies); one that has stood for yield_after_s while the ego held the junction
+    # yields to it
+    slow_mps: float = 4.0
+    start_accel_mps2: float = 2.6
+    yield_after_s: float = 1.0
+    # remember ground seen empty (Foresee the Unseen): a stretch seen empty one step ago and
+    # shadowed now can only hold what came from behind it at hidden_speed_mps
+    memory: bool = True
 
     def __post_init__(self) -> None:
         _positive(self, "bireach_plus", "hidden_speed_mps", "creep_speed_mps",
-                  "stop_decel_mps2", "horizon_s", "check_dt_s")
+                  "stop_decel_mps2", "horizon_s", "check_dt_s", "start_accel_mps2",
+                  "yield_after_s")
+        _nonneg(self, "bireach_plus", "slow_mps")
+        _check(isinstance(self.memory, bool), "bireach_plus.memory", "must be true or false")
         _nonneg(self, "bireach_plus", "margin_m")
         _check(isinstance(self.n_candidates, int) and self.n_candidates >= 2,
                "bireach_plus.n_candidates", "must be an integer >= 2")

@@ -234,3 +234,241 @@ def test_leading_edges_within_is_the_nearest_hidden_point_of_each_window(rm):
             assert e == want
             kinds.add("hidden" if len(hidden) else "clear")
     assert kinds == {"whole", "hidden", "clear"}
+
+
+# --- traffic that reacts: standing and yielding vehicles ------------------------------------
+
+
+@pytest.mark.unit
+def test_an_observed_track_is_constant_speed_or_speeds_up_to_its_cap():
+    """The closed forms of observed_track: s + v t; and from (s, v) at a up to the cap, then
+    the cap (continuous at the switch, never above the constant-speed-at-cap line)."""
+    from sumo_bireach.planners.shared.gates import observed_track
+
+    t = np.linspace(0.0, 7.0, 71)
+    np.testing.assert_array_equal(observed_track((3.0, 2.0), t), 3.0 + 2.0 * t)
+    o = observed_track((3.0, 1.0, 2.0, 5.0), t)  # reaches 5 m/s at t = 2 s, 3 + 1·2 + 4 = 9 m
+    early = t <= 2.0
+    np.testing.assert_allclose(o[early], 3.0 + t[early] + t[early] ** 2, atol=1e-12)
+    np.testing.assert_allclose(o[~early], 9.0 + 5.0 * (t[~early] - 2.0), atol=1e-12)
+    assert np.all(o <= 3.0 + 5.0 * t + 1e-12) and np.all(np.diff(o) > 0)
+
+
+W_STRAIGHT, E_STRAIGHT, N_STRAIGHT = "W2C_0>C2E_0", "E2C_0>C2W_0", "N2C_0>C2S_0"
+
+
+def _standing_at_line(rm, movement_id: str, vid: str) -> VehicleObs:
+    """A vehicle standing with its front at its movement's stop line."""
+    m = rm.movements[movement_id]
+    xy, hd = m.path.vehicle_pose(m.stop_s - 2.25, 4.5)
+    lane, pos = m.lane_position(m.stop_s - 0.01)
+    return VehicleObs(vid, float(xy[0]), float(xy[1]), float(hd), 0.0, lane, pos, 4.5, 1.8)
+
+
+def _shadowed(rm, cfg, obs: Observation) -> Observation:
+    """``obs`` with its visibility computed with the observed vehicles' footprints (their
+    shadows), as the loop computes it."""
+    corners = np.array([rectangle_corners(np.array([[v.x_m, v.y_m]]), np.array([v.heading_rad]),
+                                          v.length_m, v.width_m)[0] for v in obs.observed])
+    vis = compute_visibility(np.array([obs.ego.x_m, obs.ego.y_m]), rm.occluder_segments,
+                             corners.reshape(-1, 4, 2), cfg.sensor.range_m, 1440)
+    return replace(obs, visibility=vis)
+
+
+def _run_steps(planner, obs: Observation, seconds: float):
+    cmd = None
+    for k in range(int(round(seconds / obs.step_s)) + 1):
+        cmd = planner.plan(replace(obs, t_s=k * obs.step_s))
+    return cmd
+
+
+@pytest.mark.unit
+def test_a_vehicle_standing_at_its_line_while_the_ego_holds_the_junction_yields(rm_open):
+    """The ego stands inside the junction, just short of its first zone, with a 25 m view;
+    three vehicles stand at their stop lines (west, east, north) and shadow their lanes. At
+    first the gate counts the hidden vehicles behind them (from behind each standing one, as
+    it may start) and creeps; once they have stood for yield_after_s while the ego holds the
+    junction, nothing can come past them, and it commits."""
+    cfg = _cfg(25.0)
+    foes = [_standing_at_line(rm_open, m, f"o{k}")
+            for k, m in enumerate((W_STRAIGHT, E_STRAIGHT, N_STRAIGHT))]
+    s = _entry(rm_open, cfg) - 0.3
+    route = rm_open.movements[ROUTE]
+    assert s + 2.25 > route.stop_s  # the ego's front is past its own line
+    obs = _shadowed(rm_open, cfg, _obs(rm_open, cfg, s, 0.0, observed=foes))
+    planner = BireachPlusPlanner(cfg, rm_open, route, np.random.default_rng(0))
+    first = _run_steps(planner, obs, 0.0)
+    assert first.explain["mode"] == "creep"
+    west = [z for z in first.explain["zones"] if z["movement"].startswith("W2C")]
+    # the hidden set waits behind the standing car, not at its shadow's edge
+    assert west and all(np.isfinite(z["phantom_front_s"]) for z in west)
+    m_w = rm_open.movements[W_STRAIGHT]
+    assert all(z["phantom_front_s"] <= m_w.stop_s - 4.5 - 2.25 + 1e-9 for z in west)
+    later = _run_steps(planner, obs, cfg.bireach_plus.yield_after_s + 0.2)
+    assert later.explain["mode"] == "commit", later.explain["mode"]
+    assert all(not np.isfinite(z["phantom_front_s"]) for z in later.explain["zones"])
+    assert later.accel_mps2 > 1.0
+    # it may cross in front of them, but never stop in their way: the stops are judged as if
+    # nobody yielded (the same verdicts as a planner that never believes a car yields)
+    never = cfg.merged({"bireach_plus": {"yield_after_s": 1e6}})
+    doubt = _run_steps(BireachPlusPlanner(never, rm_open, route, np.random.default_rng(0)), obs,
+                       cfg.bireach_plus.yield_after_s + 0.2)
+    assert doubt.explain["mode"] == "creep" and not doubt.explain["go_safe"].any()
+    # (on the fixed grid of candidates both have: the nominal command differs, as bireach's
+    # particles went another way)
+    grid = np.intersect1d(later.explain["candidates"], doubt.explain["candidates"])
+    assert len(grid) >= Config().bireach_plus.n_candidates
+
+    def stops(cmd):
+        return cmd.explain["stop_safe"][np.isin(cmd.explain["candidates"], grid)]
+
+    assert stops(later).any()
+    np.testing.assert_array_equal(stops(later), stops(doubt))
+    # inside the west zone at 1 m/s: a stop there is in the way of the west car if it goes, so
+    # no stop counts, while going on does
+    inside = _shadowed(rm_open, cfg, _obs(rm_open, cfg, _entry(rm_open, cfg) + 1.0, 1.0,
+                                          observed=foes))
+    cmd = _run_steps(BireachPlusPlanner(cfg, rm_open, route, np.random.default_rng(0)), inside,
+                     cfg.bireach_plus.yield_after_s + 0.2)
+    assert cmd.explain["go_safe"].any() and not cmd.explain["stop_safe"].any()
+    assert cmd.accel_mps2 > 1.0
+
+
+@pytest.mark.unit
+def test_before_its_line_it_does_not_go_in_front_of_a_standing_car_that_may_start(rm_open):
+    """The ego stands before its stop line with an 80 m view, a car stands at the west stop
+    line: SUMO lets that car go once the ego stands there, so the gate assumes it may start
+    (at start_accel_mps2) and does not commit in front of it. With the start hypothesis off
+    (slow_mps = 0: a standing car stays), the same scene is a commit."""
+    cfg = _cfg(80.0)
+    route = rm_open.movements[ROUTE]
+    s = route.stop_s - 2.25 - 0.5
+    foe = _standing_at_line(rm_open, W_STRAIGHT, "o0")
+    obs = _shadowed(rm_open, cfg, _obs(rm_open, cfg, s, 0.0, observed=[foe]))
+    cmd = _run_steps(BireachPlusPlanner(cfg, rm_open, route, np.random.default_rng(0)), obs, 2.0)
+    assert cmd.explain["mode"] == "creep" and not cmd.explain["go_safe"].any()
+    binding = [z["movement"] for z in cmd.explain["zones"] if z["binding"]]
+    assert binding and all(m.startswith("W2C") for m in binding)
+    off = cfg.merged({"bireach_plus": {"slow_mps": 0.0}})
+    cmd = _run_steps(BireachPlusPlanner(off, rm_open, route, np.random.default_rng(0)), obs, 2.0)
+    assert cmd.explain["mode"] == "commit"
+
+
+@pytest.mark.unit
+def test_ground_seen_empty_stays_empty_when_a_passing_car_shadows_it(rm_open):
+    """Standing before the first zone with a 30 m view: the west approach is seen empty up to
+    the range. Then a car leaving southwards passes beside the ego and shadows most of it:
+    without memory the hidden set's front jumps to the shadow; with it, it moves on by
+    hidden_speed_mps x dt only. A car seen one step and gone the next (it may hide in the
+    shadow) drops the memory."""
+    cfg = _cfg(30.0)
+    route = rm_open.movements[ROUTE]
+    s = _entry(rm_open, cfg) - 0.3
+    empty = _obs(rm_open, cfg, s, 0.0)
+    south = rm_open.movements[N_STRAIGHT]  # its exit runs beside the ego, the other way
+    grid = np.arange(south.exit_s, south.length, 0.05)
+    s_c = float(grid[np.argmin(np.abs(south.path.xy(grid)[:, 1] - empty.ego.y_m))])
+    xy, hd = south.path.vehicle_pose(s_c, 4.5)
+    lane, pos = south.lane_position(s_c + 2.25)
+    car = VehicleObs("o9", float(xy[0]), float(xy[1]), float(hd), 8.0, lane, pos, 4.5, 1.8)
+    shadowed = _shadowed(rm_open, cfg, _obs(rm_open, cfg, s, 0.0, observed=[car]))
+
+    def west_front(planner, obs, t):
+        cmd = planner.plan(replace(obs, t_s=t))
+        return min(z["phantom_front_s"] for z in cmd.explain["zones"]
+                   if z["movement"].startswith("W2C"))
+
+    for memory in (True, False):
+        c = cfg.merged({"bireach_plus": {"memory": memory}})
+        planner = BireachPlusPlanner(c, rm_open, route, np.random.default_rng(0))
+        f0 = west_front(planner, empty, 0.0)
+        f1 = west_front(planner, shadowed, 0.1)
+        fresh = west_front(BireachPlusPlanner(c, rm_open, route, np.random.default_rng(0)),
+                           shadowed, 0.1)
+        if memory:
+            assert fresh > f0 + 1.0  # the shadow hides a stretch seen empty a step ago
+            assert f1 == pytest.approx(f0 + c.bireach_plus.hidden_speed_mps * 0.1)
+            # the car leaving southwards goes out of view: it cannot be on the west approach,
+            # so the memory stays; a car on the west approach that goes out of view may be in
+            # the shadow now, so that memory goes
+            kept = west_front(planner, replace(shadowed, observed=()), 0.2)
+            assert kept == pytest.approx(f1 + c.bireach_plus.hidden_speed_mps * 0.1)
+            west = rm_open.movements[W_STRAIGHT]
+            xy_w, hd_w = west.path.vehicle_pose(west.stop_s - 30.0, 4.5)
+            lane_w, pos_w = west.lane_position(west.stop_s - 27.75)
+            w_car = VehicleObs("o8", float(xy_w[0]), float(xy_w[1]), float(hd_w), 5.0, lane_w,
+                               pos_w, 4.5, 1.8)
+            west_front(planner, replace(shadowed, observed=(car, w_car)), 0.3)
+            gone = west_front(planner, shadowed, 0.4)
+            assert gone == pytest.approx(fresh)
+        else:
+            assert f1 == fresh
+
+
+@pytest.mark.unit
+def test_explain_rows_show_the_gate_s_decision_and_the_zone_it_waits_for(rm_open):
+    """``--explain``'s gate rows: the mode and command, each candidate's verdicts as the gate
+    made them, and the zones: with a 15 m view the ego creeps, and the zones it waits for are
+    those whose hidden vehicles arrive sooner than it could clear them; with 80 m none binds."""
+    from sumo_bireach.runner.episode.explain import explain_rows
+
+    for range_m, waits in ((15.0, True), (80.0, False)):
+        cfg = _cfg(range_m)
+        s = _entry(rm_open, cfg) - 0.3
+        cmd = _plan(rm_open, cfg, _obs(rm_open, cfg, s, 0.0))
+        rows = list(explain_rows(0.0, cmd.accel_mps2, cmd.risk, cmd.explain))
+        gate = [r for r in rows if r[1] == "gate"]
+        assert gate == [["0.0", "gate", "", "", "", "", "", cmd.explain["mode"],
+                         f"{cmd.accel_mps2:.4f}"]]
+        cands = [r for r in rows if r[1] == "candidate"]
+        assert [float(r[8]) for r in cands] == pytest.approx(list(cmd.explain["candidates"]),
+                                                             abs=1e-4)
+        assert [("go" in r[7].split(), "stop" in r[7].split()) for r in cands] == \
+            list(zip(cmd.explain["go_safe"], cmd.explain["stop_safe"], strict=True))
+        zones = [r for r in rows if r[1] == "zone"]
+        assert len(zones) == len(cmd.explain["zones"]) > 0
+        binding = [r for r in zones if r[8] == "1"]
+        assert bool(binding) == waits
+        # a zone it waits for: its hidden vehicles can get there before the ego, from rest at
+        # full acceleration (one step at the command first: 0.1 s of slack), is past it
+        clear = {g.zone.other.movement_id: g.clear_s for g in gates_for_route(
+            rm_open, rm_open.movements[ROUTE], 4.5, 1.8, 4.5, 1.8, cfg.bireach_plus.margin_m)}
+        for r in binding:
+            t_clear = np.sqrt(2.0 * (clear[r[7]] - s) / cfg.ego.accel_max_mps2) + 0.1
+            assert float(r[5]) < t_clear
+
+
+@pytest.mark.sumo
+def test_in_sumo_traffic_it_no_longer_waits_for_cars_that_wait_for_it():
+    """The deadlock of the issue that brought these rules (austin-152388954 #1, root seed 0,
+    traffic.model = "sumo", a right turn): the ego crept onto the junction while two foes
+    stood at their lines and a third behind them; the gate counted hidden cars coming at
+    6 m/s out of the shadow of the standing ones, every car waited, and the run timed out (the
+    committed traffic-sumo rows). A hidden car cannot pass a standing one: it goes (with the
+    hidden speed of then)."""
+    from sumo_bireach.scenario import generate_scenario
+
+    cfg = Config().merged({"traffic": {"model": "sumo"},
+                           "bireach_plus": {"hidden_speed_mps": 6.0}})
+    rm = load_roadmap(SYNTHETIC.parent / "austin-152388954", cfg.world)
+    res = run_episode(rm, generate_scenario(rm, 0, 1, cfg), "bireach-plus", cfg, record=True)
+    assert res.row["outcome"] == "goal", res.row["outcome"]
+    assert "commit" in {st.command.explain["mode"] for st in res.steps}
+
+
+@pytest.mark.sumo
+@pytest.mark.parametrize("index", [3, 7, 12])
+def test_in_constant_traffic_the_rules_for_traffic_that_reacts_never_fire(index):
+    """Constant traffic never stands and never drives below its minimum speed, so the rules for
+    standing, slow and yielding cars must change nothing there: the same commands, step by
+    step, as with them switched off (helsinki-1372470119, root seed 0)."""
+    from sumo_bireach.scenario import generate_scenario
+
+    on = Config()
+    off = on.merged({"bireach_plus": {"slow_mps": 0.0, "yield_after_s": 1e6}})
+    rm = load_roadmap(SYNTHETIC.parent / "helsinki-1372470119", on.world)
+    sc = generate_scenario(rm, 0, index, on)
+    a = run_episode(rm, sc, "bireach-plus", on, record=True)
+    b = run_episode(rm, sc, "bireach-plus", off, record=True)
+    assert [st.command.accel_mps2 for st in a.steps] == [st.command.accel_mps2 for st in b.steps]
+    assert any(st.observed_ids for st in a.steps)

@@ -36,6 +36,20 @@ Then a commitment gate decides whether the ego may take that command:
 - **Threats from behind.** An observed vehicle behind the ego on its route (after a merge) is a
   hypothesis too: a plan it would run into is neither go- nor stop-safe, so the ego accelerates
   away rather than braking in front of it.
+- **Ground seen empty** (the memory of Foresee the Unseen): a hidden vehicle can only have come
+  ``hidden_speed_mps`` x dt past where the hidden set's front was one step ago, so a stretch
+  seen empty and then shadowed by a passing car stays empty (``memory``).
+- **Traffic that reacts** (SPEC §3's ``sumo`` model; none of this can apply to constant
+  traffic, which never stands and never drives below its minimum speed):
+  - a hidden vehicle cannot pass a standing one on its lane: where nothing hides between that
+    vehicle and the zone, the hidden set waits behind it, and moves only as that vehicle may
+    when it starts;
+  - an observed vehicle slower than ``slow_mps`` may be speeding up (at ``start_accel_mps2``),
+    so the ego does not pull out in front of a car that stands at its line and may go;
+  - a vehicle that has stood at (or past) its stop line for ``yield_after_s`` while the ego
+    held the junction (its front past its own line) yields to the ego: SUMO keeps the ego's
+    junction request while it is inside, so that car stays, and so does everything behind it.
+    The ego commits past it instead of waiting for a car that waits for it.
 
 Cost: bireach's (flat in the occluded area) plus the gate's, which samples each zone's
 movement at fixed cells and checks a fixed number of candidates over a fixed horizon.
@@ -72,30 +86,43 @@ _STOP_BUFFER_M = 0.04
 # this far before the next one.
 _REFUGE_MIN_M = 0.5
 _REFUGE_BACK_M = 0.25
+# Below this speed (m/s) an observed vehicle stands.
+_STAND_MPS = 0.1
+# A vehicle whose front is this close (m) to its stop line, or past it, waits at the line.
+_AT_LINE_M = 2.0
+# The leading edge may lie this far (m) past a standing vehicle's front and still be its shadow
+# (the visibility's cells along the lane are half a metre).
+_BARRIER_TOL_M = 1.0
 
 
 class PlusExplain(Mapping):
     """bireach's explanation (FRS, BRS, w_s, ...) plus the gate's: ``mode`` (free, approach,
     creep, commit, committed, escape, brake), ``go_safe`` and ``stop_safe`` (per candidate),
     ``candidates``, ``phantoms_xy`` (the leading edge of each active zone), ``nominal`` (bireach's
-    command) and ``chosen``."""
+    command), ``chosen``, and ``zones``: per zone not yet cleared, the other movement, the hidden
+    set's front centre along it (-inf: nothing hides, or it waits behind a standing vehicle),
+    when it could reach the zone, the observed vehicles that may come through it, and whether
+    it alone rules out the go plan
+    of the command the ego wants (max(nominal, u_d)): the zone it waits for."""
 
-    def __init__(self, base: Mapping, extra: dict[str, Any]) -> None:
-        self._base, self._extra = base, extra
+    _LAZY = ("phantoms_xy", "zones")  # computed on first access: only figures and --explain
+
+    def __init__(self, base: Mapping, extra: dict[str, Any], zones=None) -> None:
+        self._base, self._extra, self._zones = base, extra, zones
 
     def __getitem__(self, key: str) -> Any:
-        if key == "phantoms_xy":  # computed on first access: only figures need it
-            if key not in self._extra:
-                self._extra[key] = np.array([mv.path.xy(s) for mv, s in self._extra["phantoms"]],
-                                            dtype=float).reshape(-1, 2)
-            return self._extra[key]
+        if key == "phantoms_xy" and key not in self._extra:
+            self._extra[key] = np.array([mv.path.xy(s) for mv, s in self._extra["phantoms"]],
+                                        dtype=float).reshape(-1, 2)
+        if key == "zones" and key not in self._extra:
+            self._extra[key] = self._zones() if self._zones is not None else []
         if key in self._extra:
             return self._extra[key]
         return self._base[key]
 
     def _keys(self) -> list[str]:
         keys = list(self._base)
-        keys += [k for k in (*self._extra, "phantoms_xy") if k not in keys]
+        keys += [k for k in (*self._extra, *self._LAZY) if k not in keys]
         return keys
 
     def __iter__(self) -> Iterator[str]:
@@ -169,6 +196,15 @@ class Threats:
     phantoms: list[tuple[Movement, float]]
     leaders: list[tuple[float, float, float]] = field(default_factory=list)
     followers: list[tuple[float, float, float]] = field(default_factory=list)
+    # the agents the stop plans are judged against, where a vehicle yields (None: ``agents``)
+    stop_agents: list[Agents] | None = None
+
+    def for_stops(self) -> Threats:
+        """These threats as the stop plans see them."""
+        if self.stop_agents is None:
+            return self
+        return Threats(self.active, self.stop_agents, self.phantoms, self.leaders,
+                       self.followers)
 
 
 @dataclass
@@ -207,6 +243,13 @@ class BireachPlusPlanner(Planner):
         # where each gate counts as cleared (by id), for the goal the observations carry
         self._clear_of: dict[int, float] = {}
         self._goal_c: float | None = None
+        # since when each observed vehicle stands (by id), and since when the ego holds the
+        # junction
+        self._stand_since: dict[str, float] = {}
+        self._held_since: float | None = None
+        # each zone's hidden-set front at the last step, and who was seen on its movement
+        self._memory: dict[int, tuple[float, set[str]]] = {}
+        self._memory_t = -np.inf
 
     # --- plans -----------------------------------------------------------------------------
 
@@ -284,7 +327,8 @@ class BireachPlusPlanner(Planner):
         """The gates not yet cleared, the hidden set behind the leading edge of the view
         upstream of each (past a merge's clearing point only observed vehicles still count),
         and every observed vehicle sorted into the zones it may come through or the ego's own
-        lanes."""
+        lanes. Where a vehicle yields to the ego, the stop plans are judged as if it did not
+        (``stop_agents``): the ego may cross in front of it, never stop in its way."""
         cfg, pc = self.config, self.config.bireach_plus
         ego, route, len_o = obs.ego, obs.route, cfg.traffic.length_m
         active = [g for g in self._gates if ego.s_m < clear_of[id(g)]]
@@ -294,23 +338,116 @@ class BireachPlusPlanner(Planner):
                                      pc.hidden_speed_mps * pc.horizon_s + len_o,
                                      cfg.bireach.lane_sample_m)
         edge_of = {id(g): e - 0.5 * len_o for g, e in zip(hide, edges, strict=True)}
-        agents = [Agents(edge_of[id(g)], pc.hidden_speed_mps) if id(g) in edge_of else Agents()
-                  for g in active]
-        th = Threats(active, agents, [(g.zone.other, edge_of[id(g)]) for g in hide])
+        fronts = [edge_of.get(id(g), -np.inf) for g in active]
         index = {id(g.zone): k for k, g in enumerate(active)}
+        stood = self._standing_times(obs)
+        held = self._held_for(obs)
+        # per zone k, the observed vehicles that may come through it: (centre, speed, length,
+        # standing, yielding)
+        on: list[list[tuple[float, float, float, bool, bool]]] = [[] for _ in active]
+        leaders: list[tuple[float, float, float]] = []
+        followers: list[tuple[float, float, float]] = []
+        seen_on: dict[int, set[str]] = {}  # the observed vehicles on each gate's movement
         for veh in obs.observed:
             front = route.s_of(veh.lane_id, veh.lane_pos_m)
             if front is not None:  # on the ego's own lanes: ahead or behind it
                 s_v = front - 0.5 * veh.length_m
-                (th.leaders if s_v > ego.s_m else th.followers).append(
+                (leaders if s_v > ego.s_m else followers).append(
                     (s_v, veh.speed_mps, veh.length_m))
                 continue
+            standing = veh.vehicle_id in stood
             for z, s_o in candidate_zones(tuple(g.zone for g in active), veh.lane_id,
                                           veh.lane_pos_m, veh.length_m):
                 k = index[id(z)]
-                if s_o <= active[k].other_last_s:
-                    agents[k].observed.append((s_o, veh.speed_mps))
-        return th
+                if s_o > active[k].other_last_s:
+                    continue
+                yielding = standing and min(stood[veh.vehicle_id], held) >= pc.yield_after_s \
+                    and s_o + 0.5 * veh.length_m >= z.other.stop_s - _AT_LINE_M
+                on[k].append((s_o, veh.speed_mps, veh.length_m, standing, yielding))
+                seen_on.setdefault(id(active[k]), set()).add(veh.vehicle_id)
+        if pc.memory:
+            fronts = self._remember(obs, active, fronts, seen_on)
+        agents = [self._agents(g, f, vs, True) for g, f, vs in zip(active, fronts, on,
+                                                                     strict=True)]
+        stop_agents = None
+        if any(y for vs in on for *_, y in vs):
+            stop_agents = [self._agents(g, f, vs, False) for g, f, vs in zip(active, fronts, on,
+                                                                               strict=True)]
+        phantoms = [(g.zone.other, agents[index[id(g.zone)]].phantom_front_s) for g in hide]
+        return Threats(active, agents, [p for p in phantoms if np.isfinite(p[1])],
+                       leaders, followers, stop_agents)
+
+    def _agents(self, g: Gate, front: float, on: list[tuple[float, float, float, bool, bool]],
+                yields: bool) -> Agents:
+        """Who may come through gate ``g``: the hidden set from ``front`` and the observed
+        vehicles ``on`` it; a yielding one is taken to stay (with everything behind it) only
+        when ``yields``."""
+        cfg, pc, len_o = self.config, self.config.bireach_plus, self.config.traffic.length_m
+        ag = Agents(front, pc.hidden_speed_mps)
+        barrier = None  # the standing vehicle nearest to the zone upstream: (centre, length,
+        # yielding)
+        for s_o, v_o, len_v, standing, yielding in on:
+            yielding = yielding and yields
+            if v_o < pc.slow_mps and not yielding:  # it may be speeding up
+                ag.observed.append((s_o, v_o, pc.start_accel_mps2,
+                                    max(cfg.bireach.other_speed_max_mps, v_o)))
+            else:
+                ag.observed.append((s_o, v_o))
+            if standing and s_o < g.other_in_s and (barrier is None or s_o > barrier[0]):
+                barrier = (s_o, len_v, yielding)
+        if barrier is None:
+            return ag
+        s_b, len_b, yielding = barrier
+        # a hidden vehicle cannot pass a standing one on its lane: when nothing hides between it
+        # and the zone, the hidden set is behind it, and moves only as that vehicle may; behind
+        # one that yields, nothing moves
+        if np.isfinite(front) and front + 0.5 * len_o <= s_b + 0.5 * len_b + _BARRIER_TOL_M:
+            if yielding or pc.slow_mps <= 0.0:  # it stays, and so does everything behind it
+                ag.phantom_front_s = -np.inf
+            else:
+                ag.phantom_front_s = min(front, s_b - 0.5 * (len_b + len_o))
+                ag.phantom_start = (pc.start_accel_mps2, pc.hidden_speed_mps)
+        if yielding:
+            ag.observed = [e for e in ag.observed if e[0] >= s_b]
+        return ag
+
+    def _remember(self, obs: Observation, active: list[Gate], fronts: list[float],
+                  seen_on: dict[int, set[str]]) -> list[float]:
+        """Ground seen empty (Foresee the Unseen's memory): a hidden vehicle can only have come
+        ``hidden_speed_mps`` x dt past where the hidden set's front was one step ago, so a
+        stretch seen empty then and shadowed now (by a passing car, say) stays empty. The
+        memory of a zone is dropped when a vehicle seen on its movement one step ago is not
+        seen now (it may be in the shadow), and after a step without a plan. Returns the
+        fronts with the memory applied."""
+        pc, t = self.config.bireach_plus, obs.t_s
+        ids = {v.vehicle_id for v in obs.observed}
+        memory: dict[int, tuple[float, set[str]]] = {}
+        out = list(fronts)
+        fresh = abs(t - obs.step_s - self._memory_t) < 1e-6
+        for k, g in enumerate(active):
+            if not np.isfinite(out[k]):
+                continue
+            prev = self._memory.get(id(g))
+            if prev is not None and fresh and prev[1] <= ids:
+                out[k] = min(out[k], prev[0] + pc.hidden_speed_mps * obs.step_s)
+            memory[id(g)] = (out[k], seen_on.get(id(g), set()))
+        self._memory, self._memory_t = memory, t
+        return out
+
+    def _standing_times(self, obs: Observation) -> dict[str, float]:
+        """How long (s) each observed vehicle that stands now has stood, as far as the ego saw:
+        a vehicle lost from view starts again when seen again."""
+        since = {v.vehicle_id: self._stand_since.get(v.vehicle_id, obs.t_s)
+                 for v in obs.observed if v.speed_mps < _STAND_MPS}
+        self._stand_since = since
+        return {vid: obs.t_s - t0 for vid, t0 in since.items()}
+
+    def _held_for(self, obs: Observation) -> float:
+        """How long (s) the ego has held the junction: its front past its stop line (-inf
+        before)."""
+        if self._held_since is None and obs.ego.front_s_m > obs.route.stop_s:
+            self._held_since = obs.t_s
+        return -np.inf if self._held_since is None else obs.t_s - self._held_since
 
     def _candidates(self, nominal: float, u_d: float, creep: float) -> np.ndarray:
         """The fixed grid plus the nominal command, u_d and the creep acceleration, ascending
@@ -356,13 +493,18 @@ class BireachPlusPlanner(Planner):
             has_ref = plans.refuge[:, -1] > -np.inf
             plans.refuge[~has_ref] = plans.stop[~has_ref]
             stack.append(plans.refuge)
-        ok = self._clear(np.stack(stack), th, ego, goal_c, clear_of)
+        if th.stop_agents is None:
+            ok = self._clear(np.stack(stack), th, ego, goal_c, clear_of)
+        else:  # a vehicle yields: the stops are judged as if it did not
+            ok = np.concatenate((self._clear(plans.go[None], th, ego, goal_c, clear_of),
+                                 self._clear(np.stack(stack[1:]), th.for_stops(), ego, goal_c,
+                                             clear_of)))
         go_ok, stop_ok = ok[0], ok[1]
         ref_ok = ok[2] & has_ref if plans.refuge is not None else has_ref
         em_ok = np.zeros(len(cands), dtype=bool)
         if not (stop_ok.any() or ref_ok.any()):
             em = self._emergency_plan(ego.s_m, ego.speed_mps, cands, dt)
-            em_ok = self._clear(em[None], th, ego, goal_c, clear_of)[0]
+            em_ok = self._clear(em[None], th.for_stops(), ego, goal_c, clear_of)[0]
         return Verdicts(go_ok, stop_ok, ref_ok, em_ok)
 
     @staticmethod
@@ -411,5 +553,25 @@ class BireachPlusPlanner(Planner):
         mode, accel = self._mode(v, th, cands, nominal, u_d, creep, at_line, ec.accel_max_mps2)
         explain = PlusExplain(base.explain, {
             "mode": mode, "nominal": nominal, "chosen": accel, "candidates": cands,
-            "go_safe": v.go, "stop_safe": v.stop, "phantoms": th.phantoms})
+            "go_safe": v.go, "stop_safe": v.stop, "phantoms": th.phantoms},
+            zones=lambda: self._zone_report(obs, th, max(nominal, u_d), clear_of))
         return Command(accel, risk=base.risk, explain=explain)
+
+    def _zone_report(self, obs: Observation, th: Threats, want: float,
+                     clear_of: dict[int, float]) -> list[dict[str, Any]]:
+        """Per active zone: the other movement, the hidden set's front centre, the observed
+        vehicles there and whether the go plan of ``want`` is clear of that zone alone (for
+        ``--explain``; not computed in sweeps)."""
+        ego, dt = obs.ego, obs.step_s
+        plans = self._comfort_plans(ego.s_m, ego.speed_mps, np.array([want]), dt, None)
+        out = []
+        for g, ag in zip(th.active, th.agents, strict=True):
+            one = Threats([g], [ag], [], th.leaders, [])
+            go = plans.go[None].copy()
+            ok = bool(self._clear(go, one, ego, float("inf"), clear_of)[0, 0])
+            out.append({"movement": g.zone.other.movement_id,
+                        "phantom_front_s": ag.phantom_front_s,
+                        "hidden_arrival_s": max(g.other_in_s - ag.phantom_front_s, 0.0)
+                        / ag.phantom_speed_mps,
+                        "observed": len(ag.observed), "merge": g.merge, "binding": not ok})
+        return out

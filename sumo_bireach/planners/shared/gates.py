@@ -62,11 +62,33 @@ class Gate:
 class Agents:
     """Who may come through one zone: the phantom set (the front of the hidden vehicles' centres
     at t = 0, moving at ``speed``; -inf when nothing hides) and observed vehicles (centre at
-    t = 0 and speed, on the zone's movement)."""
+    t = 0 and speed, on the zone's movement; a third and fourth entry, an acceleration and the
+    speed it stops at, for one that may be speeding up)."""
 
     phantom_front_s: float = -np.inf
     phantom_speed_mps: float = 12.0
-    observed: list[tuple[float, float]] = field(default_factory=list)
+    observed: list[tuple[float, ...]] = field(default_factory=list)
+    # (a, v_cap): the hidden set waits behind a standing vehicle that may start at a; its front
+    # then moves as that vehicle's rear may, from rest at a up to v_cap (None: at its speed)
+    phantom_start: tuple[float, float] | None = None
+
+    def phantom_front(self, t: np.ndarray) -> np.ndarray:
+        """The front of the phantom set at the times ``t``."""
+        if self.phantom_start is None:
+            return self.phantom_front_s + self.phantom_speed_mps * t
+        return observed_track((self.phantom_front_s, 0.0, *self.phantom_start), t)
+
+
+def observed_track(entry: tuple[float, ...], t: np.ndarray) -> np.ndarray:
+    """An observed vehicle's centre at the times ``t`` (T,): at constant speed, or for an entry
+    (s, v, a, v_cap) speeding up at ``a`` from ``v`` to ``v_cap``."""
+    if len(entry) == 2:
+        s_o, v_o = entry
+        return s_o + v_o * t
+    s_o, v_o, a_o, cap = entry
+    t_up = max(cap - v_o, 0.0) / a_o
+    tt = np.minimum(t, t_up)
+    return s_o + v_o * tt + 0.5 * a_o * tt * tt + max(cap, v_o) * (t - tt)
 
 
 def gates_for_route(rm: RoadMap, route: Movement, ego_length_m: float, ego_width_m: float,
@@ -155,6 +177,9 @@ def _clear_stacked(s: np.ndarray, t: np.ndarray, cell: np.ndarray, lo_g: np.ndar
     speed = np.array([agents[k].phantom_speed_mps for k in keep])
     has = np.isfinite(front0)
     front = np.where(has, front0, -np.inf)[:, None] + speed[:, None] * t[None, 1:]  # (G, T-1)
+    for j, k in enumerate(keep):
+        if has[j] and agents[k].phantom_start is not None:
+            front[j] = agents[k].phantom_front(t[1:])
     hit = front[:, None, None, :] >= lo_p  # in overlap reach and the phantom set is there
     hit &= before[..., :-1]  # before clearing
     bad = hit.any(axis=-1)  # (G, P, C)
@@ -169,8 +194,8 @@ def _clear_stacked(s: np.ndarray, t: np.ndarray, cell: np.ndarray, lo_g: np.ndar
             continue
         live_o = before[j, ..., :-1] if observed_clear_s is None else \
             s[..., :-1] < observed_clear_s[k]
-        for s_o, v_o in ag.observed:
-            o = s_o + v_o * t
+        for entry in ag.observed:
+            o = observed_track(entry, t)
             bad[j] |= np.any(live_o & (o[1:] >= lo_p[j]) & (o[:-1] <= hi_p[j]), axis=-1)
     return ~bad.any(axis=0)
 
@@ -218,7 +243,7 @@ def _zone_bad(s: np.ndarray, t: np.ndarray, cell: np.ndarray, lo_row: np.ndarray
     before = s < g_clear
     bad = None
     if np.isfinite(ag.phantom_front_s):
-        front = ag.phantom_front_s + ag.phantom_speed_mps * t[1:]
+        front = ag.phantom_front(t[1:])
         hit = front >= lo_p  # in overlap reach and the phantom set is there
         hit &= before[..., :-1]  # before clearing
         bad = hit.any(axis=-1)
@@ -231,8 +256,8 @@ def _zone_bad(s: np.ndarray, t: np.ndarray, cell: np.ndarray, lo_row: np.ndarray
         live_o = before[..., :-1] if observed_clear is None else s[..., :-1] < observed_clear
         if bad is None:
             bad = np.zeros(s.shape[:-1], dtype=bool)
-        for s_o, v_o in ag.observed:
-            o = s_o + v_o * t
+        for entry in ag.observed:
+            o = observed_track(entry, t)
             bad |= np.any(live_o & (o[1:] >= lo_p) & (o[:-1] <= hi_p), axis=-1)
     return bad
 

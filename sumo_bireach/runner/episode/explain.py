@@ -10,7 +10,16 @@ One row per point, long format. ``kind`` is one of:
   ``w_s`` on that lane, ``value`` = the particle it belongs to);
 - ``cluster``: a DBSCAN cluster of the resampled actions (``value`` = its mean, m/s²; ``T_s``
   unused, ``w_s`` = its share of the particles; ``movement`` = ``chosen`` for the command's);
-- ``phantom``: the leading-edge phantom of a zone (leading-edge, bireach-plus).
+- ``phantom``: the leading-edge phantom of a zone (leading-edge, bireach-plus);
+- ``gate`` (bireach-plus): the commitment gate's decision (``movement`` = its mode: free,
+  approach, creep, commit, committed, escape, refuge, brake; ``value`` = the command);
+- ``candidate`` (bireach-plus): one candidate acceleration (``value``) and its verdicts
+  (``movement`` = ``go``, ``stop``, ``go stop`` or empty: neither plan stays clear);
+- ``zone`` (bireach-plus): a conflict zone not yet cleared (``movement`` = the other movement,
+  ``s_m`` = the front centre of the vehicles that may hide on it, empty when none may,
+  ``T_s`` = when they could reach the zone at the assumed hidden speed, ``w_s`` = how many
+  observed vehicles may come through it, ``value`` = 1 when it alone rules out going at the
+  command the ego wants: the zone it waits for).
 
 Planners without an explanation of these kinds (naive, oracle) give their command rows only.
 """
@@ -58,6 +67,16 @@ def explain_rows(t_s: float, accel: float, risk: float, ex: Mapping | None) -> I
     if "phantoms_xy" in keys:
         for x, y in np.asarray(ex["phantoms_xy"], dtype=float).reshape(-1, 2):
             yield [t, "phantom", _f(x), _f(y), "", "", "", "", ""]
+    if {"mode", "candidates", "go_safe", "stop_safe", "zones"} <= keys:
+        yield [t, "gate", "", "", "", "", "", ex["mode"], _f(accel)]
+        for a, go, stop in zip(ex["candidates"], ex["go_safe"], ex["stop_safe"], strict=True):
+            verdict = " ".join(w for w, ok in (("go", go), ("stop", stop)) if ok)
+            yield [t, "candidate", "", "", "", "", "", verdict, _f(a)]
+        for z in ex["zones"]:
+            hidden = np.isfinite(z["phantom_front_s"])
+            yield [t, "zone", "", "", _f(z["phantom_front_s"]) if hidden else "",
+                   _f(z["hidden_arrival_s"]) if hidden else "", str(z["observed"]),
+                   z["movement"], "1" if z["binding"] else "0"]
 
 
 def write_explain(result: EpisodeResult, path: Path) -> None:
