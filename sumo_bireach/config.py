@@ -273,7 +273,7 @@ class BireachPlusConfig:
     speed, the comfortable stop that must stay possible before a zone, the margin around
     others' footprints, and the candidates and horizon of its checks."""
 
-    hidden_speed_mps: float = 6.0
+    hidden_speed_mps: float = 4.0
     creep_speed_mps: float = 1.4
     stop_decel_mps2: float = 3.0
     margin_m: float = 0.5

@@ -11,8 +11,8 @@ stopped, so an interrupted regeneration continues when rerun with the same argum
 - RESULTS/paper: every planner, root seed 0, --scenarios per intersection (the headline);
 - RESULTS/seed1: every planner, root seed 1, --side-scenarios per intersection (the check on a
   seed nothing was tuned on);
-- RESULTS/curve-vhV: bireach-plus with the hidden-vehicle speed V in {2, 4, 8, 12} m/s
-  (6 is the default, in RESULTS/paper), --curve-scenarios per intersection;
+- RESULTS/curve-vhV: bireach-plus with the hidden-vehicle speed V in {2, 3, 6, 8, 12} m/s
+  (4 is the default, in RESULTS/paper), --curve-scenarios per intersection;
 - RESULTS/bireach-cutout: bireach with the earlier reading of observed vehicles;
 - RESULTS/traffic-sumo: every planner but the oracle with traffic.model = "sumo",
   --reacting-scenarios per intersection.
@@ -39,8 +39,8 @@ sys.path.insert(0, str(ROOT))
 
 PLANNERS = "bireach,bireach-plus,leading-edge,occluded-particles,naive,oracle"
 REACTING_PLANNERS = "bireach,bireach-plus,leading-edge,occluded-particles,naive"
-CURVE_SPEEDS = (2, 4, 8, 12)
-DEFAULT_HIDDEN_SPEED = 6
+CURVE_SPEEDS = (2, 3, 6, 8, 12)
+DEFAULT_HIDDEN_SPEED = 4
 PAPER = {"bireach": (0.20, "10 out of 74"), "occluded-particles": (1.70, "0 out of 74")}
 DATA = ROOT / "docs" / "data"
 FIGS = ROOT / "docs" / "figures"
