@@ -49,3 +49,15 @@ def test_the_oracle_invariants_hold_on_every_committed_run(folder):
                         if r["network"] == net and r["planner"] == p)
                  for p in ("oracle", "naive")}
         assert goals["oracle"] >= goals["naive"], (net, goals)
+
+
+@pytest.mark.skipif(not (DATA / "paper-scale" / "runs.csv.gz").is_file(),
+                    reason="no paper-scale sweep committed yet")
+def test_report_of_the_paper_scale_runs_is_its_published_table():
+    """Table 1 at the paper's scale (tools/make_results.py --paper-scale): the committed raw
+    runs rebuild its table, which docs/results.md shows."""
+    rows = read_rows(DATA / "paper-scale" / "runs.csv.gz")
+    assert len({r["network"] for r in rows}) == 74
+    published = (ROOT / "docs" / "figures" / "paper-scale" / "table.md").read_text()
+    assert table_markdown(rows) == published
+    assert published in (ROOT / "docs" / "results.md").read_text()

@@ -1,8 +1,8 @@
 """Regenerate docs/results.md: the sweeps, their reports and raw data, the trade-off curve of
 bireach-plus, the Baseline-1 figures, the collision reruns, the benchmarks, and the machine.
 
-    python tools/make_results.py --scenarios 100      # the committed version
-    python tools/make_results.py --scenarios 1000     # the paper's scale (resumable)
+    python tools/make_results.py --scenarios 100                       # the committed version
+    python tools/make_results.py --scenarios 100 --paper-scale 1000    # and the paper's scale
 
 Every step is a plain `sumo-bireach` command (printed as it runs); every sweep resumes where it
 stopped, so an interrupted regeneration continues when rerun with the same arguments. The sweeps
@@ -15,7 +15,12 @@ stopped, so an interrupted regeneration continues when rerun with the same argum
   (4 is the default, in RESULTS/paper), --curve-scenarios per intersection;
 - RESULTS/bireach-cutout: bireach with the earlier reading of observed vehicles;
 - RESULTS/traffic-sumo: every planner but the oracle with traffic.model = "sumo",
-  --reacting-scenarios per intersection.
+  --reacting-scenarios per intersection;
+- RESULTS/paper-scale (with --paper-scale N): Table 1 at the paper's scale, N scenarios per
+  intersection of root seed 0, for the planners the paper compares (bireach, occluded-particles)
+  with naive, bireach-plus and the feasibility verdict (the oracle and leading-edge, which cost
+  as much again, are left to the headline). A long sweep: it resumes across sittings, and once
+  it has rows it is published and tabled on every regeneration.
 
 Their runs (and feasibility verdicts) are copied compressed into docs/data/ (the headline's at
 its top, so that `sumo-bireach report docs/data` rebuilds docs/figures/sweep/table.md).
@@ -39,6 +44,7 @@ sys.path.insert(0, str(ROOT))
 
 PLANNERS = "bireach,bireach-plus,leading-edge,occluded-particles,naive,oracle"
 REACTING_PLANNERS = "bireach,bireach-plus,leading-edge,occluded-particles,naive"
+PAPER_SCALE_PLANNERS = "bireach,bireach-plus,occluded-particles,naive"
 CURVE_SPEEDS = (2, 3, 6, 8, 12)
 DEFAULT_HIDDEN_SPEED = 4
 PAPER = {"bireach": (0.20, "10 out of 74"), "occluded-particles": (1.70, "0 out of 74")}
@@ -125,7 +131,32 @@ def _sweeps(args, results: Path) -> dict[str, float]:
           "bireach.observed=cut-out")
     sweep("traffic-sumo", "--scenarios", str(args.reacting_scenarios), "--planners",
           REACTING_PLANNERS, "--set", "traffic.model=sumo")
+    if args.paper_scale:
+        sweep("paper-scale", "--scenarios", str(args.paper_scale), "--planners",
+              PAPER_SCALE_PLANNERS)
     return took
+
+
+def _paper_scale(results: Path) -> str:
+    """The section on the paper-scale sweep (empty without one): published to
+    docs/data/paper-scale, its table beside the paper's numbers."""
+    folder = results / "paper-scale"
+    if not (folder / "runs.csv").is_file():
+        return ""
+    _cli("report", str(folder), "--out", str(FIGS / "paper-scale"))
+    _publish(folder, DATA / "paper-scale")
+    rows = _rows(folder)
+    per_net = len({r["scenario_index"] for r in rows})
+    paper = "".join(f"| {k} | {v[0]:.2f}% | {v[1]} |\n" for k, v in PAPER.items())
+    return (f"## Table 1 at the paper's scale: up to {per_net} scenarios at each committed "
+            "intersection, root seed 0\n\n"
+            f"{len(rows)} runs of {PAPER_SCALE_PLANNERS.replace(',', ', ')} (the oracle and "
+            "leading-edge are in the headline above; the feasibility verdict is the oracle's "
+            "search). `sumo-bireach report docs/data/paper-scale` rebuilds this table byte for "
+            "byte.\n\n" + (FIGS / "paper-scale" / "table.md").read_text()
+            + "\nThe paper's numbers (74 intersections x 1000 scenarios):\n\n"
+            "| planner | median collision rate | zero-collision intersections |\n"
+            "|---|---:|---:|\n" + paper + "\n")
 
 
 def _took(t_sweeps: float, elapsed: float) -> str:
@@ -178,6 +209,9 @@ def main(argv: list[str] | None = None) -> int:
                          "(default 10)")
     ap.add_argument("--reacting-scenarios", type=int, default=10,
                     help="scenarios per intersection of the reacting-traffic sweep (default 10)")
+    ap.add_argument("--paper-scale", type=int, default=0, metavar="N",
+                    help="also sweep N scenarios per intersection for Table 1 at the paper's "
+                         "scale (1000; resumable; default: none)")
     ap.add_argument("--results", type=Path, default=ROOT / "results")
     ap.add_argument("--jobs", type=int, default=None)
     ap.add_argument("--skip-bench", action="store_true", help="keep the benchmark section out")
@@ -200,6 +234,7 @@ def main(argv: list[str] | None = None) -> int:
                  "traffic-sumo"):
         _publish(results / name, DATA / name)
 
+    paper_scale_md = _paper_scale(results)
     main_rows = _rows(results / "paper")
     curve_md, points = _curve(results, main_rows, args.curve_scenarios)
     tradeoff_plot(*tradeoff_points(main_rows), FIGS / "sweep" / "tradeoff.png", extra=points,
@@ -299,7 +334,7 @@ the two vehicles just before the impact: headings within 45° and the other behi
 the vehicle it collided with.
 
 {kinds['paper']}
-## The same on root seed 1 ({args.side_scenarios} scenarios per intersection)
+{paper_scale_md}## The same on root seed 1 ({args.side_scenarios} scenarios per intersection)
 
 Nothing was tuned on these scenarios.
 
