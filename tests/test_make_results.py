@@ -3,12 +3,12 @@ folder and tabled, and its raw runs rebuild the table byte for byte."""
 
 from __future__ import annotations
 
-import importlib.util
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from tool_modules import load_tool
 
 from sumo_bireach.records import read_rows
 from sumo_bireach.runner.analysis.report import table_markdown
@@ -18,16 +18,8 @@ ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.slow
 
 
-def _tool():
-    spec = importlib.util.spec_from_file_location("make_results",
-                                                  ROOT / "tools" / "make_results.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
 def test_the_paper_scale_section_publishes_and_tables_its_sweep(tmp_path, monkeypatch):
-    tool = _tool()
+    tool = load_tool("make_results")
     results, data, figs = tmp_path / "results", tmp_path / "data", tmp_path / "figures"
     monkeypatch.setattr(tool, "DATA", data)
     monkeypatch.setattr(tool, "FIGS", figs)

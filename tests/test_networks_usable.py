@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import pytest
+from tool_modules import load_tool
 
 from sumo_bireach.network import load_roadmap
 from sumo_bireach.runner.episode.loop import run_episode
@@ -33,10 +33,7 @@ def test_oracle_reaches_the_goal(folder, cfg):
 
 
 def test_committed_subset_rule():
-    spec = importlib.util.spec_from_file_location(
-        "build_networks", Path(__file__).resolve().parents[1] / "tools" / "build_networks.py")
-    tool = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(tool)
+    tool = load_tool("build_networks")
     names = ["a-30", "a-4", "b-7", "a-100", "b-2", "c-1"]
     # round-robin over cities a, b, c, then a again; lowest node ids first (a-4, a-30; not a-100)
     assert tool.select(names, 4) == ["a-30", "a-4", "b-2", "c-1"]

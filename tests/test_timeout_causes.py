@@ -4,11 +4,11 @@ the ego's fastest go plan clears it (a closed-form bound on the numbers it print
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
 import pytest
+from tool_modules import load_tool
 
 from sumo_bireach.cli import main as cli_main
 from sumo_bireach.config import Config
@@ -24,16 +24,8 @@ SCENARIOS = 4
 pytestmark = pytest.mark.sumo
 
 
-def _tool():
-    spec = importlib.util.spec_from_file_location("timeout_causes",
-                                                  ROOT / "tools" / "timeout_causes.py")
-    tool = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(tool)
-    return tool
-
-
 def test_a_zone_blocked_by_hidden_vehicles_cannot_be_cleared_before_they_arrive():
-    tool, cfg = _tool(), Config()
+    tool, cfg = load_tool("timeout_causes"), Config()
     pc = cfg.bireach_plus
     rm = load_roadmap(NET, cfg.world)
     hidden_blocked = 0
@@ -65,7 +57,8 @@ def test_it_reruns_the_timeouts_of_a_sweep_and_tallies_them(tmp_path, capsys):
     timeouts = [r for r in read_rows(out / "runs.csv") if r["outcome"] == "timeout"]
     assert timeouts
     capsys.readouterr()
-    assert _tool().main([str(out), "--sample", "10", "--networks", str(ROOT / "networks")]) == 0
+    assert load_tool("timeout_causes").main([str(out), "--sample", "10", "--networks",
+                                             str(ROOT / "networks")]) == 0
     text = capsys.readouterr().out
     runs = [line for line in text.splitlines() if line.startswith(NET.name)]
     assert len(runs) == len(timeouts)
