@@ -385,28 +385,29 @@ class BireachPlusPlanner(Planner):
         cfg, pc, len_o = self.config, self.config.bireach_plus, self.config.traffic.length_m
         ag = Agents(front, pc.hidden_speed_mps)
         barrier = None  # the standing vehicle nearest to the zone upstream: (centre, length,
-        # yielding)
+        # yielding, whether it may start)
         for s_o, v_o, len_v, standing, yielding in on:
             yielding = yielding and yields
-            if v_o < pc.slow_mps and not yielding:  # it may be speeding up
+            starts = v_o < pc.slow_mps and not yielding  # it may be speeding up
+            if starts:
                 ag.observed.append((s_o, v_o, pc.start_accel_mps2,
                                     max(cfg.bireach.other_speed_max_mps, v_o)))
             else:
                 ag.observed.append((s_o, v_o))
             if standing and s_o < g.other_in_s and (barrier is None or s_o > barrier[0]):
-                barrier = (s_o, len_v, yielding)
+                barrier = (s_o, len_v, yielding, starts)
         if barrier is None:
             return ag
-        s_b, len_b, yielding = barrier
+        s_b, len_b, yielding, starts = barrier
         # a hidden vehicle cannot pass a standing one on its lane: when nothing hides between it
-        # and the zone, the hidden set is behind it, and moves only as that vehicle may; behind
-        # one that yields, nothing moves
+        # and the zone, the hidden set is behind it, and moves only as that vehicle may (not at
+        # all behind one that stays: it yields, or nothing says it may start)
         if np.isfinite(front) and front + 0.5 * len_o <= s_b + 0.5 * len_b + _BARRIER_TOL_M:
-            if yielding or pc.slow_mps <= 0.0:  # it stays, and so does everything behind it
-                ag.phantom_front_s = -np.inf
-            else:
+            if starts:
                 ag.phantom_front_s = min(front, s_b - 0.5 * (len_b + len_o))
                 ag.phantom_start = (pc.start_accel_mps2, pc.hidden_speed_mps)
+            else:
+                ag.phantom_front_s = -np.inf
         if yielding:
             ag.observed = [e for e in ag.observed if e[0] >= s_b]
         return ag
