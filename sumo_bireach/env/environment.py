@@ -25,7 +25,7 @@ from ..config import Config, resolve_config
 from ..errors import BireachError, InputError
 from ..network import Movement, RoadMap, load_roadmap
 from ..planners.base import Command, Observation
-from ..runner.episode.feasibility import applies, feasible_text, scenario_plan
+from ..runner.episode.feasibility import applies, feasibility_plan, feasible_text
 from ..runner.episode.loop import EpisodeStepper, StepRecord
 from ..runner.episode.rows import base_row
 from ..scenario import Scenario, generate_scenario, validate_scenario
@@ -313,10 +313,9 @@ class OccludedIntersectionEnv(gym.Env):
         if key not in self._verdicts:
             if len(self._verdicts) >= FEASIBILITY_CACHE_MAX:
                 self._verdicts.pop(next(iter(self._verdicts)))
-            try:
-                self._verdicts[key] = feasible_text(scenario_plan(rm, sc, self.config))
-            except Exception:  # noqa: BLE001 - as run: an unknown verdict, the episode runs
-                self._verdicts[key] = ""
+            # as run: a failed search is an unknown verdict, and the episode runs
+            self._verdicts[key] = feasible_text(feasibility_plan(rm, sc, self.config,
+                                                                 warn=False))
         return self._verdicts[key]
 
     def _acceleration(self, action: Any) -> float:

@@ -52,20 +52,6 @@ def resolve_target(target: str | Path, seed: int, index: int, config: Config,
     return generate_scenario(rm, seed, index, config), rm, config
 
 
-def feasibility_plan(rm: RoadMap, sc: Scenario, config: Config) -> Plan | None:
-    """The oracle's plan of the scenario, searched before the run as ``run`` does: None where
-    feasibility does not apply (reacting traffic) or the search failed (a warning on stderr:
-    the run itself reports what is wrong)."""
-    from .feasibility import applies, scenario_plan
-
-    try:
-        if applies(config):
-            return scenario_plan(rm, sc, config)
-    except Exception as exc:  # noqa: BLE001 - the run itself reports what is wrong
-        print(f"sumo-bireach: warning: feasibility search failed: {exc}", file=sys.stderr)
-    return None
-
-
 def prepare_run(target: str | Path, seed: int, index: int, config: Config, planner: str,
                 config_file: str | Path | None = None, config_sets: Sequence[str] = (),
                 user_config: Config | None = None
@@ -73,7 +59,7 @@ def prepare_run(target: str | Path, seed: int, index: int, config: Config, plann
     """What ``run`` settles before SUMO starts: the scenario, map and config
     (:func:`resolve_target`), that ``planner`` may see the truth under that config, and the
     feasibility plan (:func:`feasibility_plan`)."""
-    from .feasibility import check_oracle
+    from .feasibility import check_oracle, feasibility_plan
 
     sc, rm, config = resolve_target(target, seed, index, config, config_file, config_sets,
                                     user_config)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import io
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -52,6 +53,21 @@ def scenario_plan(rm: RoadMap, sc: Scenario, config: Config) -> Plan:
     return plan_from(config, rm, route, scenario_truth(sc, config), sc.ego.start_front_s_m,
                      sc.ego.speed_mps, 0.0, sc.ego.goal_front_s_m, config.ego.length_m,
                      config.ego.width_m)
+
+
+def feasibility_plan(rm: RoadMap, sc: Scenario, config: Config, *, warn: bool = True
+                     ) -> Plan | None:
+    """The oracle's plan of the scenario, searched before a run (``run``, the script API, the
+    Gymnasium environment): None where feasibility does not apply (reacting traffic) or the
+    search failed (then, with ``warn``, a warning on stderr: the run itself reports what is
+    wrong)."""
+    try:
+        if applies(config):
+            return scenario_plan(rm, sc, config)
+    except Exception as exc:  # noqa: BLE001 - the run itself reports what is wrong
+        if warn:
+            print(f"sumo-bireach: warning: feasibility search failed: {exc}", file=sys.stderr)
+    return None
 
 
 def feasible_text(plan: Plan | None) -> str:
