@@ -147,16 +147,20 @@ def _paper_scale(results: Path) -> str:
     _publish(folder, DATA / "paper-scale")
     rows = _rows(folder)
     per_net = len({r["scenario_index"] for r in rows})
-    paper = "".join(f"| {k} | {v[0]:.2f}% | {v[1]} |\n" for k, v in PAPER.items())
     return (f"## Table 1 at the paper's scale: up to {per_net} scenarios at each committed "
             "intersection, root seed 0\n\n"
             f"{len(rows)} runs of {PAPER_SCALE_PLANNERS.replace(',', ', ')} (the oracle and "
             "leading-edge are in the headline above; the feasibility verdict is the oracle's "
             "search). `sumo-bireach report docs/data/paper-scale` rebuilds this table byte for "
             "byte.\n\n" + (FIGS / "paper-scale" / "table.md").read_text()
-            + "\nThe paper's numbers (74 intersections x 1000 scenarios):\n\n"
-            "| planner | median collision rate | zero-collision intersections |\n"
-            "|---|---:|---:|\n" + paper + "\n")
+            + "\n" + _paper_numbers() + "\n")
+
+
+def _paper_numbers() -> str:
+    """The paper's Table 1 numbers, to set beside ours."""
+    return ("The paper's numbers (74 intersections x 1000 scenarios):\n\n"
+            "| planner | median collision rate | zero-collision intersections |\n|---|---:|---:|\n"
+            + "".join(f"| {k} | {v[0]:.2f}% | {v[1]} |\n" for k, v in PAPER.items()))
 
 
 def _took(t_sweeps: float, elapsed: float) -> str:
@@ -292,7 +296,6 @@ def main(argv: list[str] | None = None) -> int:
     pngs = sorted(p.relative_to(ROOT / "docs") for p in FIGS.rglob("*.png")
                   if "frame_" not in p.name or p.name.endswith("000.png"))
     figures = "".join(f"![{p.stem}]({p.as_posix()})\n" for p in pngs)
-    paper = "".join(f"| {k} | {v[0]:.2f}% | {v[1]} |\n" for k, v in PAPER.items())
     disc = ROOT / "docs" / "discussion.md"  # written by hand from the numbers; not regenerated
     discussion = disc.read_text() if disc.is_file() else "(docs/discussion.md is missing)\n"
     core_h = {name: _core_hours(_rows(results / name)) for name in
@@ -319,11 +322,7 @@ scenario it calls feasible was avoidable.
 ## Table 1 form: {args.scenarios} scenarios at each committed intersection, root seed 0
 
 {table}
-The paper's numbers (74 intersections x 1000 scenarios):
-
-| planner | median collision rate | zero-collision intersections |
-|---|---:|---:|
-{paper}
+{_paper_numbers()}
 ### How the planners collide
 
 Every collision of the sweep rerun with a trace (`tools/collision_kinds.py`; the reruns end in
