@@ -235,3 +235,19 @@ def _masks(n: int) -> np.ndarray:
     table = (np.arange(n)[None, :] < np.arange(n + 1)[:, None]).astype(np.int8)
     table.setflags(write=False)
     return table
+
+
+def one_acceleration(value: Any, what: str) -> float:
+    """The acceleration (m/s²) in ``value``: a number or an array of one (an action, or what a
+    policy answered).
+
+    Raises:
+        ValueError: ``value`` is not one number (the message names ``what``).
+    """
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what}: {value!r} is not an acceleration (m/s²)") from None
+    if arr.size != 1:
+        raise ValueError(f"{what}: shape {arr.shape}, expected one acceleration, shape (1,)")
+    return float(arr.reshape(-1)[0])

@@ -29,7 +29,7 @@ from ..runner.episode.feasibility import applies, feasibility_plan, feasible_tex
 from ..runner.episode.loop import EpisodeStepper, StepRecord
 from ..runner.episode.rows import base_row
 from ..scenario import Scenario, generate_scenario, validate_scenario
-from .encoding import ObservationEncoder, ObservationLayout
+from .encoding import ObservationEncoder, ObservationLayout, one_acceleration
 from .reward import RewardWeights
 
 OPTIONS = ("network", "scenario_index")
@@ -213,7 +213,7 @@ class OccludedIntersectionEnv(gym.Env):
     def step(self, action: Any) -> tuple[dict[str, np.ndarray], float, bool, bool,
                                          dict[str, Any]]:
         """One controller step with the acceleration ``action`` (m/s², see the class docstring)."""
-        return self.step_command(Command(self._acceleration(action)))
+        return self.step_command(Command(one_acceleration(action, "action")))
 
     def step_command(self, command: Command) -> tuple[dict[str, np.ndarray], float, bool, bool,
                                                       dict[str, Any]]:
@@ -317,17 +317,6 @@ class OccludedIntersectionEnv(gym.Env):
             self._verdicts[key] = feasible_text(feasibility_plan(rm, sc, self.config,
                                                                  warn=False))
         return self._verdicts[key]
-
-    def _acceleration(self, action: Any) -> float:
-        try:
-            arr = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise ValueError(f"action: expected one acceleration (m/s²), got {action!r}"
-                             ) from None
-        if arr.size != 1:
-            raise ValueError(f"action: expected one acceleration, shape (1,), got shape "
-                             f"{arr.shape}")
-        return float(arr.reshape(-1)[0])
 
     def _clipped(self, a: float) -> float:
         if not math.isfinite(a):

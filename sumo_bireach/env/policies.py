@@ -19,7 +19,7 @@ from ..errors import InputError
 from ..planners.base import Command, Observation, Planner
 from ..planners.registry import planner_class, planner_source
 from ..runner.episode.feasibility import check_oracle
-from .encoding import ObservationEncoder, ObservationLayout
+from .encoding import ObservationEncoder, ObservationLayout, one_acceleration
 
 
 def policy_action(policy: Any, obs: dict[str, np.ndarray]) -> float:
@@ -34,14 +34,7 @@ def policy_action(policy: Any, obs: dict[str, np.ndarray]) -> float:
             action = action[0]
     else:
         action = policy(obs)
-    try:
-        arr = np.asarray(action, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"the policy returned {action!r}, not an acceleration") from None
-    if arr.size != 1:
-        raise ValueError(f"the policy returned an action of shape {arr.shape}, expected one "
-                         "acceleration")
-    return float(arr.reshape(-1)[0])
+    return one_acceleration(action, "the policy's answer")
 
 
 def run_policy(env: gym.Env, policy: Any, *, seed: int | None = None,
