@@ -7,14 +7,15 @@ approximation of the exact region with at most one bin of angular error.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
 
+import numba
 import numpy as np
 import shapely
 from numpy.typing import ArrayLike
 
-from .._arrays import ramp
 from ..caches import cache
 
 _TWO_PI = 2.0 * np.pi
@@ -135,44 +136,6 @@ def segments_from_geometry(geom: shapely.Geometry, tolerance_m: float = 0.0) -> 
     return segs[np.any(segs[:, :2] != segs[:, 2:], axis=1)]
 
 
-@cache(maxsize=8)
-def _edge_table(n_bins: int) -> np.ndarray:
-    """Rows cos, sin of _bin_edges (2, 2B), to gather both at once."""
-    table = np.stack(_bin_edges(n_bins))
-    table.setflags(write=False)
-    return table
-
-
-@cache(maxsize=16)
-def _filled(n: int, value: float, dtype: type) -> np.ndarray:
-    """A read-only array of n copies of value, to copy from (faster than np.full)."""
-    arr = np.full(n, value, dtype=dtype)
-    arr.setflags(write=False)
-    return arr
-
-
-@cache(maxsize=8)
-def _bin_of(n_bins: int) -> np.ndarray:
-    """Bin of each unwrapped index k in [0, 2B), k mod B; index -1 (the last) gives B - 1."""
-    table = np.arange(2 * n_bins, dtype=np.intp) % n_bins
-    table.setflags(write=False)
-    return table
-
-
-@cache(maxsize=16)
-def _edge_vehicle(n_edges: int) -> np.ndarray:
-    """Vehicle index of each of the 4 M vehicle edges, i // 4."""
-    table = np.arange(n_edges, dtype=np.intp) >> 2
-    table.setflags(write=False)
-    return table
-
-
-# Work array z (6, 2, S): x and y of the vectors e = b - a, then of the points a, b (segment
-# ends), c (closest point) and f (foot of the perpendicular), all relative to the sensor; the
-# last pair holds (t_seg, t_line), the parameters of c and f along e.
-_E, _A, _B, _C, _F, _T = range(6)
-
-
 def compute_visibility(
     sensor_xy: ArrayLike,
     static_segments: ArrayLike,
@@ -197,58 +160,22 @@ def compute_visibility(
     Returns:
         The Visibility; `observed[j]` says whether vehicle j limits some bin within R.
     """
-    # This runs once per simulation step, so it is written as few numpy calls as possible on
-    # stacked arrays. Every float is computed by the same IEEE operations on the same operands
-    # as in the plain formulation it replaced (tests/test_visibility.py keeps that as a
-    # bit-for-bit oracle); only exact steps (minima, floor of a number >= 0) are rearranged.
+    # This runs once per simulation step: the arithmetic is one compiled loop (_star), which
+    # computes every float by the same IEEE operations on the same operands as the plain
+    # formulation it replaced (tests/test_visibility.py keeps that as a bit-for-bit oracle):
+    # numba compiles without fast-math, so nothing is reassociated or fused.
     if not range_m > 0.0:
         raise ValueError(f"range_m must be positive, got {range_m}")
     if int(n_bins) != n_bins or n_bins < 3:
         raise ValueError(f"n_bins must be an integer >= 3, got {n_bins}")
     n_bins = int(n_bins)
     sensor = np.array(sensor_xy, dtype=float).reshape(2)  # a copy: it is frozen below
-    static = np.asarray(static_segments, dtype=float).reshape(-1, 4)
-    corners = np.asarray(vehicle_corners, dtype=float).reshape(-1, 4, 2)
-    n_veh, n_stat = len(corners), len(static)
-    n_all = n_stat + 4 * n_veh
-
-    # Segments a -> b, static then vehicle edges (corner i to i + 1), so vehicle terms are last.
-    z = np.empty((6, 2, n_all))
-    s_col = sensor[:, None]
-    np.subtract(static.T.reshape(2, 2, n_stat), s_col, out=z[_A : _B + 1, :, :n_stat])
-    if n_veh:
-        veh_a = z[_A, :, n_stat:].reshape(2, n_veh, 4)
-        veh_b = z[_B, :, n_stat:].reshape(2, n_veh, 4)
-        np.subtract(corners.transpose(2, 0, 1), s_col[:, :, None], out=veh_a)
-        veh_b[:, :, :3] = veh_a[:, :, 1:]
-        veh_b[:, :, 3] = veh_a[:, :, 0]
-    e, a, t = z[_E], z[_A], z[_T]
-    np.subtract(z[_B], a, out=e)
-    prod = z[_E : _A + 1] * e  # e.e and a.e, per coordinate
-    ee_dot = prod[:, 0] + prod[:, 1]
-    ee, t_seg, t_line = ee_dot[0], t[0], t[1]
-    np.negative(ee_dot[1], out=t_line)
-    # Where ee is not > 0 this leaves t_line as it is, which is t_line / 1.0 exactly.
-    np.divide(t_line, ee, out=t_line, where=ee > 0.0)
-    np.maximum(t_line, 0.0, out=t_seg)
-    np.minimum(t_seg, 1.0, out=t_seg)
-    cf = z[_C : _F + 1]
-    np.multiply(t[:, None], e, out=cf)  # c = a + t_seg e, f = a + t_line e
-    np.add(a, cf, out=cf)
-    near = z[_C] * z[_C]
-    keep = near[0] + near[1] < range_m * range_m
-    n_static = int(np.count_nonzero(keep[:n_stat]))
-    n_seg = n_static + int(np.count_nonzero(keep[n_stat:]))
-
-    owner = _filled(n_bins, -1, np.intp).copy()
-    observed = np.zeros(n_veh, dtype=bool)
-    if n_seg:
-        radius = _radius_and_owner(
-            z[_A : _F + 1, :, keep], n_static, keep[n_stat:], range_m, n_bins, owner, observed
-        )
-        np.maximum(radius, _MIN_RADIUS_M, out=radius)
-    else:
-        radius = np.maximum(_filled(n_bins, float(range_m), np.float64), _MIN_RADIUS_M)
+    static = np.ascontiguousarray(static_segments, dtype=float).reshape(-1, 4)
+    corners = np.ascontiguousarray(vehicle_corners, dtype=float).reshape(-1, 4, 2)
+    cos, sin = _bin_edges(n_bins)
+    radius, owner, observed = _star(float(sensor[0]), float(sensor[1]), static, corners,
+                                    float(range_m), n_bins, cos, sin)
+    np.maximum(radius, _MIN_RADIUS_M, out=radius)
     for arr in (sensor, radius, owner):
         arr.setflags(write=False)
     return Visibility(
@@ -261,104 +188,168 @@ def compute_visibility(
     )
 
 
-def _radius_and_owner(
-    pts: np.ndarray,
-    n_static: int,
-    veh_keep: np.ndarray,
-    range_m: float,
-    n_bins: int,
-    owner: np.ndarray,
-    observed: np.ndarray,
-) -> np.ndarray:
-    """Bin radii (B,) before the 1e-6 floor, the sensor at the origin; fills owner, observed.
+def warm_up() -> None:
+    """Load (or, the first time on a machine, compile) the compiled visibility loop, so that a
+    worker pays for it before it is timed rather than in its first simulation."""
+    car = np.array([[[5.0, -1.0], [9.0, -1.0], [9.0, 1.0], [5.0, 1.0]]])
+    compute_visibility((0.0, 0.0), np.array([[-5.0, 5.0, 5.0, 5.0]]), car, 50.0, 16)
 
-    Args:
-        pts: points a, b, c, f (4, 2, S) of the S > 0 segments within range (see z above);
-            the first n_static are static edges, the rest vehicle edges.
-        n_static: number of static segments in pts.
-        veh_keep: which of the 4 M vehicle edges are in pts.
-        range_m: sensor range R, m.
-        n_bins: number of bins B.
-        owner: (B,) -1, overwritten with the vehicle owning a bin.
-        observed: (M,) False, set where a vehicle owns some bin.
+
+@numba.njit(cache=True)
+def _np_min(a: float, b: float) -> float:
+    """numpy's minimum of two floats: a NaN in either wins."""
+    if a <= b or a != a:
+        return a
+    return b
+
+
+@numba.njit(cache=True)
+def _star(sx, sy, static, corners, range_m, n_bins, cos_t, sin_t):  # noqa: C901 (one loop nest)
+    """Bin radii (B,) before the 1e-6 floor, the owner of each bin (B,) and which vehicles own
+    one (M,), the sensor at (sx, sy); cos_t, sin_t: the unwrapped bin edges (2B,).
+
+    Each bin's radius is the minimum of the terms of the occluder edges within range: the
+    edge's hit distance num / (u . g) at each bin edge u inside its angular span, and the
+    distances of its endpoints a, b and closest point c in the bins they fall in.
     """
-    n_seg = pts.shape[2]
-    # Per segment: rows d_a, d_b, d_min (distances of a, b, c), then the edge-term factors num,
-    # gx, gy (the hit distance along u is num / (u . g)) and, as intp, the offset of its edges'
-    # unwrapped indices k from their positions in the expanded arrays.
-    seg = np.empty((7, n_seg))
-    d_perp = seg[3]
-    np.hypot(pts[:, 0], pts[:, 1], out=seg[0:4])
-    # Angles alpha, beta, gamma of a, b, c; then lo and hi of the shorter arc from a to b.
-    ang = np.empty((5, n_seg))
-    np.arctan2(pts[0:3, 1], pts[0:3, 0], out=ang[0:3])
-    dtheta = ang[1] - ang[0]  # wrapped into [-pi, pi)
-    dtheta += np.pi
-    dtheta %= _TWO_PI
-    dtheta -= np.pi
-    lo = ang[3]
-    lo[...] = ang[1]
-    np.copyto(lo, ang[0], where=dtheta >= 0.0)
-    span = np.abs(dtheta, out=dtheta)
-    np.add(lo, span, out=ang[4])  # hi may exceed pi: edges are unwrapped
-    # g = f / d_perp. d_perp is finite or +inf here (the coordinates of segments within range
-    # are finite); where it is 0, g is left unset: the segment is degenerate, g is set below.
-    np.divide(pts[3], d_perp, out=seg[4:6], where=d_perp > 0.0)
-    degenerate = d_perp <= _DEGENERATE_REL * np.maximum(seg[0], seg[1])
-    if np.count_nonzero(degenerate):
-        # Radial or through the sensor: d_min cos(span/2) / cos(theta - mid) <= d_min over
-        # the span (cos(theta - mid) >= cos(span/2)), conservative and well-conditioned.
-        mid = lo + 0.5 * span
-        seg[3] = np.where(degenerate, seg[2] * np.cos(0.5 * span), d_perp)
-        seg[4] = np.where(degenerate, np.cos(mid), seg[4])
-        seg[5] = np.where(degenerate, np.sin(mid), seg[5])
-    # Bin positions (angle + pi) / width >= 0 (atan2 >= -pi), so truncation is floor: point
-    # bins in [0, B] (B: atan2 = +pi, bin 0's start), the first edge ceil(lo), the last hi.
-    ang += np.pi
-    ang /= _TWO_PI / n_bins
-    np.ceil(lo, out=lo)
-    pos = ang.astype(np.intp)
-    point_bin, k_first, k_end = pos[0:3], pos[3], pos[4]
-    k_end += 1  # k_first + n_edges, n_edges >= 0 as hi >= lo
-    n_edges = k_end - k_first
-    end = np.add.accumulate(n_edges)
-    np.subtract(k_end, end, out=seg[6].view(np.intp))  # k - j for the edges j of a segment
-    rep = np.repeat(seg[3:7], n_edges, axis=1)
-    k = ramp(int(end[-1])) + rep[3].view(np.intp)
-    # Edge term: num / (cos(theta_k) gx + sin(theta_k) gy).
-    prod = _edge_table(n_bins).take(k, axis=1)
-    prod *= rep[1:3]
-    edge_dist = prod[0]
-    edge_dist += prod[1]
-    np.divide(rep[0], edge_dist, out=edge_dist)
+    n_stat = static.shape[0]
+    n_veh = corners.shape[0]
+    n_all = n_stat + 4 * n_veh
+    # segments a -> b relative to the sensor, static then vehicle edges (corner i to i + 1)
+    ax = np.empty(n_all)
+    ay = np.empty(n_all)
+    bx = np.empty(n_all)
+    by = np.empty(n_all)
+    for i in range(n_stat):
+        ax[i] = static[i, 0] - sx
+        ay[i] = static[i, 1] - sy
+        bx[i] = static[i, 2] - sx
+        by[i] = static[i, 3] - sy
+    for v in range(n_veh):
+        for c in range(4):
+            j = n_stat + 4 * v + c
+            ax[j] = corners[v, c, 0] - sx
+            ay[j] = corners[v, c, 1] - sy
+            bx[j] = corners[v, (c + 1) % 4, 0] - sx
+            by[j] = corners[v, (c + 1) % 4, 1] - sy
+    # the segments whose closest point c is within range, with c and the foot f of the
+    # perpendicular: c = a + t_seg e, f = a + t_line e, e = b - a
+    seg = np.empty(n_all, np.intp)
+    cx = np.empty(n_all)
+    cy = np.empty(n_all)
+    fx = np.empty(n_all)
+    fy = np.empty(n_all)
+    n_seg = 0
+    n_static = 0
+    for j in range(n_all):
+        ex = bx[j] - ax[j]
+        ey = by[j] - ay[j]
+        ee = ex * ex + ey * ey
+        t_line = -(ax[j] * ex + ay[j] * ey)
+        if ee > 0.0:
+            t_line = t_line / ee
+        t_seg = t_line
+        if t_seg < 0.0:
+            t_seg = 0.0
+        if t_seg > 1.0:
+            t_seg = 1.0
+        c_x = ax[j] + t_seg * ex
+        c_y = ay[j] + t_seg * ey
+        if c_x * c_x + c_y * c_y < range_m * range_m:
+            seg[n_seg] = j
+            cx[n_seg] = c_x
+            cy[n_seg] = c_y
+            fx[n_seg] = ax[j] + t_line * ex
+            fy[n_seg] = ay[j] + t_line * ey
+            n_seg += 1
+            if j < n_stat:
+                n_static += 1
+    owner = np.full(n_bins, -1, np.intp)
+    observed = np.zeros(n_veh, np.bool_)
+    if n_seg == 0:
+        return np.full(n_bins, range_m), owner, observed
 
-    # Minima (R at most): per unwrapped edge k in [0, 2B], edge 2B being edge 0 (and k + B the
-    # same ray as k); per pair k, k + 1, which bound bin k mod B; with the points; then fold.
-    edge_min = _filled(2 * n_bins + 1, float(range_m), np.float64).copy()
-    np.minimum.at(edge_min, k, edge_dist)
-    edge_min[-1] = edge_min[0]
-    pair_min = np.minimum(edge_min[:-1], edge_min[1:])
-    np.minimum.at(pair_min, point_bin, seg[0:3])
-    radius = np.minimum(pair_min[:n_bins], pair_min[n_bins:])
+    # per segment: its edge term (num, g) and its first and end unwrapped bin edge k; its point
+    # terms (distance, bin position in [0, B]: atan2 = +pi is bin 0's start)
+    width = _TWO_PI / n_bins
+    num = np.empty(n_seg)
+    gx = np.empty(n_seg)
+    gy = np.empty(n_seg)
+    k_first = np.empty(n_seg, np.intp)
+    k_end = np.empty(n_seg, np.intp)
+    point_bin = np.empty((3, n_seg), np.intp)
+    point_dist = np.empty((3, n_seg))
+    edge_min = np.full(2 * n_bins + 1, range_m)  # unwrapped edge 2B is edge 0
+    for s in range(n_seg):
+        j = seg[s]
+        d_perp = math.hypot(fx[s], fy[s])
+        d_a = math.hypot(ax[j], ay[j])
+        d_b = math.hypot(bx[j], by[j])
+        d_min = math.hypot(cx[s], cy[s])
+        alpha = math.atan2(ay[j], ax[j])
+        beta = math.atan2(by[j], bx[j])
+        # the shorter arc from a to b: from lo, span wide (hi may exceed pi: edges unwrap)
+        dtheta = beta - alpha
+        dtheta += np.pi
+        dtheta %= _TWO_PI
+        dtheta -= np.pi
+        lo = alpha if dtheta >= 0.0 else beta
+        span = abs(dtheta)
+        hi = lo + span
+        n_s, g_x, g_y = d_perp, 0.0, 0.0
+        if d_perp > 0.0:
+            g_x = fx[s] / d_perp
+            g_y = fy[s] / d_perp
+        if d_perp <= _DEGENERATE_REL * max(d_a, d_b):
+            # radial or through the sensor: d_min cos(span/2) / cos(theta - mid) <= d_min over
+            # the span (cos(theta - mid) >= cos(span/2)), conservative and well-conditioned
+            mid = lo + 0.5 * span
+            n_s = d_min * math.cos(0.5 * span)
+            g_x = math.cos(mid)
+            g_y = math.sin(mid)
+        num[s], gx[s], gy[s] = n_s, g_x, g_y
+        point_dist[0, s] = d_a
+        point_dist[1, s] = d_b
+        point_dist[2, s] = d_min
+        # positions (angle + pi) / width >= 0, so truncation is floor
+        point_bin[0, s] = int((alpha + np.pi) / width)
+        point_bin[1, s] = int((beta + np.pi) / width)
+        point_bin[2, s] = int((math.atan2(cy[s], cx[s]) + np.pi) / width)
+        k_first[s] = int(math.ceil((lo + np.pi) / width))
+        k_end[s] = int((hi + np.pi) / width) + 1
+        for k in range(k_first[s], k_end[s]):
+            edge_min[k] = _np_min(edge_min[k], n_s / (cos_t[k] * g_x + sin_t[k] * g_y))
+    # bin k mod B is bounded by edges k and k + 1 (and k + B the same ray as k), with the points
+    edge_min[2 * n_bins] = edge_min[0]
+    pair_min = np.empty(2 * n_bins)
+    for k in range(2 * n_bins):
+        pair_min[k] = _np_min(edge_min[k], edge_min[k + 1])
+    for r in range(3):
+        for s in range(n_seg):
+            b = point_bin[r, s]
+            pair_min[b] = _np_min(pair_min[b], point_dist[r, s])
+    radius = np.empty(n_bins)
+    for i in range(n_bins):
+        radius[i] = _np_min(pair_min[i], pair_min[i + n_bins])
 
-    if n_static < n_seg:
-        # A vehicle owns a bin when one of its terms attains the bin's minimum: that point of
-        # its footprint is then seen. Terms in order: edges as the start of bin k, as the end of
-        # bin k - 1, then endpoints a, b and closest points c; the last winner owns the bin.
-        edge_owner = _edge_vehicle(len(veh_keep))[veh_keep]
-        tail = int(end[n_static - 1]) if n_static else 0
-        v_k = k[tail:]
-        v_dist = edge_dist[tail:]
-        v_owner = np.repeat(edge_owner, n_edges[n_static:])
-        # Unwrapped bins in [-1, 2B): they index the radius twice over (-1 is the last bin).
-        bins = np.concatenate((v_k, v_k - 1, point_bin[:, n_static:]), axis=None)
-        dists = np.concatenate((v_dist, v_dist, seg[0:3, n_static:]), axis=None)
-        owners = np.concatenate((v_owner, v_owner, edge_owner, edge_owner, edge_owner))
-        wins = dists <= np.concatenate((radius, radius))[bins]
-        wins &= dists < range_m
-        wins = wins.nonzero()[0]
-        owners = owners.take(wins)
-        owner[_bin_of(n_bins).take(bins.take(wins))] = owners
-        # A winning term is < R, so an observed vehicle's nearest point is within range.
-        observed[owners] = True
-    return radius
+    # A vehicle owns a bin when one of its terms attains the bin's minimum (< R): that point of
+    # its footprint is then seen. Terms in order: edges as the start of bin k, as the end of bin
+    # k - 1, then endpoints a, b and closest points c; the last winner owns the bin.
+    for end in range(2):
+        for s in range(n_static, n_seg):
+            o = (seg[s] - n_stat) // 4
+            for k in range(k_first[s], k_end[s]):
+                d = num[s] / (cos_t[k] * gx[s] + sin_t[k] * gy[s])
+                b = (k - end) % n_bins
+                if d <= radius[b] and d < range_m:
+                    owner[b] = o
+                    observed[o] = True
+    for r in range(3):
+        for s in range(n_static, n_seg):
+            o = (seg[s] - n_stat) // 4
+            b = point_bin[r, s] % n_bins
+            d = point_dist[r, s]
+            if d <= radius[b] and d < range_m:
+                owner[b] = o
+                observed[o] = True
+    return radius, owner, observed

@@ -179,8 +179,8 @@ def _death_message(exitcode: int | None) -> str:
 
 @dataclass(frozen=True)
 class _Warmup:
-    """Sent to a worker: import the simulation code (libsumo and the built-in planners
-    included) and load these networks; answered None."""
+    """Sent to a worker: import the simulation code (libsumo, the built-in planners and the
+    compiled loops included) and load these networks; answered None."""
 
     network_paths: tuple[str, ...] = ()
 
@@ -191,10 +191,12 @@ def _execute_or_warm(task, config: Config):
         # planner, each a one-off per process
         import libsumo  # noqa: F401
 
+        from ...geometry import visibility
         from ...network import cached_roadmap
         from ...planners.registry import KNOWN, planner_class
         from ..episode import loop  # noqa: F401
 
+        visibility.warm_up()  # the compiled loop, loaded from numba's cache (or compiled)
         for name in KNOWN:
             planner_class(name)
         for p in task.network_paths:
