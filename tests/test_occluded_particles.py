@@ -150,7 +150,7 @@ def test_count_overlaps_matches_a_direct_count(rm, cfg):
     v_o = rng.uniform(4.0, 12.0, k)
     near = near_table(tab, s_e.T, tau.T)  # time-major
     assert 0 < len(near.inside) < n
-    got = count_overlaps(near, s_o, v_o, chunk=5000)  # small blocks on purpose
+    got = count_overlaps(near, s_o, v_o)
     np.testing.assert_array_equal(got, _direct_counts(tab, s_e, tau, s_o, v_o))
     assert 0 < got.max() and (got == 0).any()
 
@@ -182,8 +182,7 @@ def test_count_overlaps_band_prefilter_is_exact(rm, seed):
     if len(ends):
         pick = rng.integers(0, len(ends), min(k, 20))
         s_o[:len(pick)] = ends[pick]
-    chunk = int(rng.choice([m, 50 * m, 1 << 21]))  # one pair per block, some, all at once
-    got = count_overlaps(near, s_o, v_o, chunk=chunk)
+    got = count_overlaps(near, s_o, v_o)
     np.testing.assert_array_equal(got, _direct_counts(tab, s_e, tau, s_o, v_o))
 
 

@@ -7,19 +7,20 @@ Phantom agents fill every occluded stretch of every movement that conflicts with
 ego particle's w_s is the fraction of phantoms whose footprint never overlaps the ego's at the same
 time over [0, T] (and 0 when an observed vehicle, held at its measured speed, does); then the
 same w_d, combined weight, resampling and DBSCAN selection as ``bireach``. Its cost grows with the
-occluded length by design; the overlap test is vectorised and only meets phantoms of zones the
-particle is in.
+occluded length by design; the overlap test is a compiled loop (numba) that only meets the
+phantoms of zones the particle reaches, and of those only the run that can overlap it.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
+import numba
 import numpy as np
 
-from .._arrays import ramp
 from .base import Command, Observation, Planner
-from .shared.conflicts import candidate_zones
+from .shared.conflicts import GRID_M, candidate_zones
 from .shared.desired import desired_for
 from .shared.explain import LazyExplain
 from .shared.lane_visibility import PathVisibility, path_visibility
@@ -83,71 +84,108 @@ def near_table(table: OverlapTable, s_e: np.ndarray, tau: np.ndarray) -> NearTab
         tau: the sample times (M, N), s, nonnegative.
     """
     e_lo, e_hi = table.ego_extent
-    # a lookup is finite only for ego centres in [e_lo, e_hi); other particles never overlap
-    cand = np.flatnonzero((s_e[-1] >= e_lo) & (s_e[0] < e_hi))
-    cells = table.padded_cells(s_e[:, cand])
     lo_p, hi_p, has = table.padded
-    reach = np.any(has[cells], axis=0)
-    cells = cells[:, reach]
-    return NearTable(table, cand[reach], lo_p[cells], hi_p[cells], tau[:, cand[reach]],
-                     s_e.shape[1])
+    inside, lo, hi, tau_in = _near(np.ascontiguousarray(s_e, dtype=float),
+                                   np.ascontiguousarray(tau, dtype=float), e_lo, e_hi,
+                                   table.ego_s0, GRID_M, lo_p, hi_p, has)
+    return NearTable(table, inside, lo, hi, tau_in, s_e.shape[1])
+
+
+@numba.njit(cache=True)
+def _near(s_e, tau, e_lo, e_hi, ego_s0, grid_m, lo_p, hi_p, has):
+    """near_table's loop: the columns of s_e whose positions run into [e_lo, e_hi) and meet an
+    overlap at one of their samples (a lookup is finite only for ego centres in [e_lo, e_hi)),
+    with their padded lookups (OverlapTable.padded_cells) and times, time-major."""
+    m, n = s_e.shape
+    last_cell = len(lo_p) - 2  # the table's n; the padded cells run 0..n + 1
+    cells = np.empty((m, n), np.int64)
+    inside = np.empty(n, np.intp)
+    n_in = 0
+    for i in range(n):
+        if not (s_e[m - 1, i] >= e_lo and s_e[0, i] < e_hi):
+            continue
+        meets = False
+        for r in range(m):
+            k = np.int64(math.floor((s_e[r, i] - ego_s0) / grid_m))
+            k = min(max(k, -1), last_cell) + 1
+            cells[r, n_in] = k
+            meets |= has[k]
+        if meets:
+            inside[n_in] = i
+            n_in += 1
+    lo = np.empty((m, n_in))
+    hi = np.empty((m, n_in))
+    tau_in = np.empty((m, n_in))
+    for r in range(m):
+        for j in range(n_in):
+            lo[r, j] = lo_p[cells[r, j]]
+            hi[r, j] = hi_p[cells[r, j]]
+            tau_in[r, j] = tau[r, inside[j]]
+    return inside[:n_in].copy(), lo, hi, tau_in
 
 
 # Slack (m) of the band prefilter in count_overlaps: far above the rounding of pos = s + v·tau.
 _BAND_SLACK_M = 1e-6
 
 
-def count_overlaps(near: NearTable, s_o: np.ndarray, v_o: np.ndarray, chunk: int = 1 << 21
-                   ) -> np.ndarray:
+def count_overlaps(near: NearTable, s_o: np.ndarray, v_o: np.ndarray) -> np.ndarray:
     """Per ego particle, how many constant-speed others on the table's path ever overlap it.
 
     Args:
         near: the particles near the table (``near_table``).
         s_o, v_o: the others' centres at time 0 (K,) m and speeds (K,) m/s.
-        chunk: bound on the (times x (particle, other) pairs) block evaluated at once.
 
     Returns:
         (N,) int: for each particle, the number of others overlapping it at one of its times.
     """
     counts = np.zeros(near.n_particles, dtype=np.int64)
-    inside, lo, hi, tau = near.inside, near.lo, near.hi, near.tau
-    if not len(inside) or not len(s_o):
+    if not len(near.inside) or not len(s_o):
         return counts
-    # Other k overlaps particle i at time m when lo[m, i] <= s_k + v_k tau[m, i] <= hi[m, i],
-    # so only if s_k lies in the particle's band [min_m(lo - v_max tau), max_m(hi - v_min tau)]
-    # (widened by a slack against rounding): with the others sorted by s, a run of them. The
-    # test itself is then made, as written, on those (particle, other) pairs only.
     order = np.argsort(s_o)
-    s_o, v_o = s_o[order], v_o[order]
-    first = np.min(lo - float(v_o.max()) * tau, axis=0)
-    first -= _BAND_SLACK_M
-    last = np.max(hi - float(v_o.min()) * tau, axis=0)
-    last += _BAND_SLACK_M
-    start = np.searchsorted(s_o, first, "left")
-    n_pairs = np.searchsorted(s_o, last, "right")
-    n_pairs -= start
-    np.maximum(n_pairs, 0, out=n_pairs)
-    end = np.cumsum(n_pairs)
-    per_block = max(1, chunk // lo.shape[0])
-    out = np.zeros(len(inside), dtype=np.int64)
-    i0 = 0
-    while i0 < len(inside):
-        base = int(end[i0 - 1]) if i0 else 0
-        i1 = max(i0 + 1, int(np.searchsorted(end, base + per_block, "right")))
-        i1 = min(i1, len(inside))
-        n_blk = int(end[i1 - 1]) - base
-        if n_blk:
-            cnt = n_pairs[i0:i1]
-            col = np.repeat(ramp(i1 - i0), cnt)  # the pair's particle, within the block
-            # the pair's other: start of its particle's run + its place in the run
-            k = ramp(n_blk) + np.repeat(start[i0:i1] - (end[i0:i1] - cnt - base), cnt)
-            pos = s_o[k] + v_o[k] * tau[:, i0:i1].take(col, axis=1)  # (M, pairs)
-            hit = pos >= lo[:, i0:i1].take(col, axis=1)
-            hit &= pos <= hi[:, i0:i1].take(col, axis=1)
-            out[i0:i1] = np.bincount(col[hit.any(axis=0)], minlength=i1 - i0)
-        i0 = i1
-    counts[inside] = out
+    counts[near.inside] = _count(near.lo, near.hi, near.tau,
+                                 np.asarray(s_o, dtype=float)[order],
+                                 np.asarray(v_o, dtype=float)[order], _BAND_SLACK_M)
     return counts
+
+
+@numba.njit(cache=True)
+def _count(lo, hi, tau, s_o, v_o, slack):
+    """count_overlaps' loop, the others sorted by s_o. Other k overlaps particle i at time m
+    when lo[m, i] <= s_k + v_k tau[m, i] <= hi[m, i], so only if s_k lies in the particle's band
+    [min_m(lo - v_max tau), max_m(hi - v_min tau)] (widened by a slack against rounding): a run
+    of the sorted others. The test itself is then made, as written, on that run only."""
+    m, n = lo.shape
+    v_max, v_min = v_o.max(), v_o.min()
+    out = np.zeros(n, np.int64)
+    for i in range(n):
+        first, last = np.inf, -np.inf
+        for r in range(m):
+            first = min(first, lo[r, i] - v_max * tau[r, i])
+            last = max(last, hi[r, i] - v_min * tau[r, i])
+        k0 = np.searchsorted(s_o, first - slack, "left")
+        k1 = np.searchsorted(s_o, last + slack, "right")
+        hits = 0
+        for k in range(k0, k1):
+            for r in range(m):
+                pos = s_o[k] + v_o[k] * tau[r, i]
+                if pos >= lo[r, i] and pos <= hi[r, i]:
+                    hits += 1
+                    break
+        out[i] = hits
+    return out
+
+
+def warm_up() -> None:
+    """Load (or, the first time on a machine, compile) the compiled loops with the argument
+    types the planner passes, so that a worker pays for it before it is timed."""
+    lo_p = np.array([np.inf, 1.0, np.inf])
+    hi_p = -lo_p
+    has = lo_p <= hi_p
+    for arr in (lo_p, hi_p, has):
+        arr.setflags(write=False)  # as OverlapTable.padded
+    s_e = np.zeros((2, 1))
+    _, lo, hi, tau = _near(s_e, s_e.copy(), 0.0, 1.0, 0.0, GRID_M, lo_p, hi_p, has)
+    _count(lo, hi, tau, np.zeros(1), np.ones(1), _BAND_SLACK_M)
 
 
 def _phantoms_xy(phantoms: list[tuple[object, np.ndarray]]) -> np.ndarray:

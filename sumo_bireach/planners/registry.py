@@ -27,6 +27,17 @@ KNOWN = {
 ENTRY_POINT_GROUP = "sumo_bireach.planners"
 
 
+def warm_up_compiled() -> None:
+    """Load the compiled loops (numba) of the visibility engine and the built-in planners, so
+    that a process pays for them before its first simulation is timed: from numba's cache in a
+    few tenths of a second, or compiled (some seconds) the first time on a machine."""
+    from ..geometry import visibility
+    from . import occluded_particles
+
+    visibility.warm_up()
+    occluded_particles.warm_up()
+
+
 def installed() -> dict[str, str]:
     """Planners that installed packages register: name -> "module:Class" (entry points of the
     group ``sumo_bireach.planners``), the built-in names excepted."""

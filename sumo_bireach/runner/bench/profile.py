@@ -38,7 +38,7 @@ from ... import caches
 from ...config import Config
 from ...errors import BireachError, InputError
 from ...network import cached_roadmap
-from ...planners.registry import KNOWN, planner_class
+from ...planners.registry import KNOWN, planner_class, warm_up_compiled
 from ...scenario import generate_scenario
 from ..sweep.sweep import NetworkRef, find_networks
 from .sweep import ROOT_SEED, bench_networks
@@ -260,6 +260,7 @@ def _profile(config: Config, planners: list[str], networks: list[NetworkRef], sc
     with installed(clock, FLOOR_PARTS + PLANNER_PARTS + tuple(dict.fromkeys(inits))):
         episode = clock.wrap(EPISODE, run_episode)
         episode(*cases[0], "naive", config)  # warm-up: imports, the networks' first use
+        warm_up_compiled()  # and every planner's compiled loops, as a sweep's workers
         for p in planners:
             prof = PlannerProfile(p)
             # every planner pays its own per-route work (zones, tables), as in bench sweep's

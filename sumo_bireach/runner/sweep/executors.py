@@ -191,14 +191,13 @@ def _execute_or_warm(task, config: Config):
         # planner, each a one-off per process
         import libsumo  # noqa: F401
 
-        from ...geometry import visibility
         from ...network import cached_roadmap
-        from ...planners.registry import KNOWN, planner_class
+        from ...planners.registry import KNOWN, planner_class, warm_up_compiled
         from ..episode import loop  # noqa: F401
 
-        visibility.warm_up()  # the compiled loop, loaded from numba's cache (or compiled)
         for name in KNOWN:
             planner_class(name)
+        warm_up_compiled()
         for p in task.network_paths:
             cached_roadmap(p, config.world)
         return None
