@@ -393,7 +393,7 @@ def _general_path(x, eps, min_samples) -> np.ndarray:
 
 
 def _fast_path(x, eps, min_samples):
-    """The fast path alone: labels, or None where it defers to the general path."""
+    """The fast path alone: its labels."""
     x = np.asarray(x, dtype=np.float64)
     assert x.size > 11 and np.all(x[1:] >= x[:-1])
     return dbscan1d_module._dbscan_ascending(x, float(eps), float(min_samples))
@@ -478,16 +478,11 @@ def test_ascending_fast_path_matches_general_path_and_sklearn(kind):
         assert got.dtype == want.dtype == np.intp
         assert np.array_equal(got, want), (kind, n, eps, ms)
         if n > 11:
-            fast = _fast_path(x, eps, ms)
-            if fast is not None:
-                decided += 1
-                assert np.array_equal(fast, want), (kind, n, eps, ms)
+            decided += 1
+            assert np.array_equal(_fast_path(x, eps, ms), want), (kind, n, eps, ms)
         if trial % 5 == 0:  # sklearn is the reference, but slow: a share of the cases
             assert_same(x, eps, ms)
-    if kind in ("continuous", "sparse"):
-        assert decided > 300  # the fast path really decides these
-    else:
-        assert decided > 0
+    assert decided > 200  # the fast path met many inputs of this kind
 
 
 @pytest.mark.unit
@@ -520,14 +515,12 @@ def test_ascending_fast_path_edge_cases():
     a, b, border, noise = _bridge(pad=True)
     x = np.sort(np.array(a + border + b + noise))
     assert np.array_equal(_fast_path(x, EPS, 4), assert_same(x, EPS, 4))
-    # more clusters than the loop takes, and magnitudes too large for the margin: deferred,
-    # still exact
+    # many clusters, and magnitudes where eps is a few ulps: decided, and exact
     x = np.repeat(np.arange(100) * 0.5, 3)
-    assert _fast_path(x, EPS, 2) is None
+    assert np.array_equal(_fast_path(x, EPS, 2), np.repeat(np.arange(100), 3))
     assert np.array_equal(assert_same(x, EPS, 2), np.repeat(np.arange(100), 3))
     x = np.sort(rng.uniform(0.0, 1.0, 200)) * 1e15
-    assert _fast_path(x, EPS, 2) is None
-    assert_same(x, EPS, 2)
+    assert np.array_equal(_fast_path(x, EPS, 2), assert_same(x, EPS, 2))
     # -0.0 and 0.0 are equal values
     x = np.array([-0.5] * 6 + [-0.0, 0.0] * 5 + [0.2] * 3)
     assert_same(x, EPS, 5)
@@ -561,14 +554,13 @@ def test_sorted_path_on_shuffled_input_matches_general_path_and_sklearn(kind):
         ms = _random_min_samples(rng, x, eps)
         want = _general_path(x, eps, ms)
         sorted_path = dbscan1d_module._dbscan_sorted(x, eps, float(ms))
-        if sorted_path is not None:
-            decided += 1
-            assert sorted_path.dtype == np.intp
-            assert np.array_equal(sorted_path, want), (kind, n, eps, ms)
+        decided += 1
+        assert sorted_path.dtype == np.intp
+        assert np.array_equal(sorted_path, want), (kind, n, eps, ms)
         assert np.array_equal(dbscan_1d(x, eps, ms), want)
         if trial % 10 == 0:
             assert_same(x, eps, ms)
-    assert decided > (200 if kind in ("continuous", "sparse") else 0)
+    assert decided > 200
 
 
 @pytest.mark.unit

@@ -1,10 +1,10 @@
-"""Exact, vectorised one-dimensional DBSCAN that reproduces scikit-learn's labels.
+"""Exact one-dimensional DBSCAN that reproduces scikit-learn's labels.
 
 ``dbscan_1d(x, eps, min_samples, sample_weight)`` returns the same ``labels_`` as
 ``sklearn.cluster.DBSCAN(eps=eps, min_samples=min_samples).fit(x.reshape(-1, 1),
-sample_weight=sample_weight)`` (noise = -1), using one sort, a searchsorted-style merge
-and a few prefix sums / accumulations -- no tree, no per-point neighbourhood lists and no
-Python loop over points.
+sample_weight=sample_weight)`` (noise = -1), using one sort and either a compiled
+two-pointer pass (unweighted input) or a searchsorted-style merge and a few prefix sums /
+accumulations -- no tree and no per-point neighbourhood lists.
 
 How scikit-learn decides things (read from the 1.9.1 sources: cluster/_dbscan.py,
 _dbscan_inner.pyx, neighbors/_binary_tree.pxi.tp, _kd_tree.pyx.tp and the
@@ -50,17 +50,14 @@ pairwise-distances-reduction RadiusNeighbors), and how it is reproduced here
   smaller of their labels.
 
 * Ascending, unweighted input with n >= 12 (what bireach passes, once per step) takes a
-  shorter route (``_dbscan_ascending``): the ranges are computed on the n points directly
-  from one merge with ``x + eps - margin``, a guess that provably can only fall short and
-  is certified by the exact test at every range end; clusters are then contiguous spans.
-  Whenever a certificate fails (exact ties, e.g. on grid data) it hands over to the
-  general route, so the labels are the same either way.
+  shorter route (``_dbscan_ascending``): one compiled pass (numba) finds every range with
+  two pointers, making sklearn's test itself at each step of a pointer, so ties at exactly
+  ``eps`` come out as in sklearn; clusters are then contiguous spans.
 
 * Unweighted input in any order with n >= 12 (occluded-particles' resampled actions) is
-  sorted and takes the same route (``_dbscan_sorted``); its clusters are then renumbered
+  sorted and takes the same ranges (``_dbscan_sorted``); its clusters are then renumbered
   by the smallest original index of a core point, and a border point shared by two
-  clusters takes the smaller of the two new labels.  Where the ascending route defers,
-  the general route decides.
+  clusters takes the smaller of the two new labels.
 
 ``min_samples`` may be any real (e.g. ``100.0`` or ``0.05 * N``); sklearn's parameter
 validation only accepts integers, and ``dbscan_1d_sklearn`` skips that validation for
@@ -73,6 +70,7 @@ import math
 import numbers
 from typing import NamedTuple
 
+import numba
 import numpy as np
 
 from ..._arrays import ramp
@@ -82,8 +80,6 @@ __all__ = ["dbscan_1d", "dbscan_1d_sklearn"]
 # sklearn's NearestNeighbors(algorithm="auto") uses brute force iff n_neighbors (5) >= n // 2.
 _BRUTE_MAX_N = 11
 _UNIT_ROUNDOFF = 2.0**-53
-# The ascending fast path labels clusters in a Python loop; beyond this many it defers.
-_MAX_LOOP_CLUSTERS = 64
 
 
 def _as_1d_float(x: np.ndarray) -> np.ndarray:
@@ -250,116 +246,127 @@ class _Spans(NamedTuple):
     core: np.ndarray  # positions of the core points
     split: np.ndarray  # i where cluster boundaries fall between core[i] and core[i + 1]
     hi: np.ndarray  # per core point, one past its last neighbour
-    rank: np.ndarray  # (2n,): rank[n + j] - j is the first neighbour of point j
+    lo: np.ndarray  # (n,): the first neighbour of each point
 
 
 _NO_SPANS = _Spans(*(np.zeros(0, dtype=np.intp) for _ in range(4)))  # all noise
 
 
-def _ascending_spans(x: np.ndarray, eps: float, min_samples: float) -> _Spans | None:
-    """The certified neighbourhoods and clusters of ascending, finite, unweighted ``x`` with
-    n > 11: the clusters' core points and spans (:class:`_Spans`; no core point: all noise),
-    or None where it cannot certify them (see :func:`_dbscan_ascending`)."""
+@numba.njit(cache=True)
+def _ranges(x, eps):
+    """Per point k of ascending ``x``, its neighbours lo[k] .. hi[k] - 1: the j with
+    ``(x_j - x_k)**2 <= eps**2`` in float64, sklearn's KD-tree test, made as written.
+
+    The test is symmetric (fl(a - b) = -fl(b - a)) and monotone in x_j on either side of x_k
+    (rounding is monotone), so a neighbourhood is a contiguous range and both of its ends
+    only move right as k does: two pointers, each test made once per step of a pointer.
+    """
     n = x.shape[0]
+    r2 = eps * eps
+    lo = np.empty(n, np.intp)
+    hi = np.empty(n, np.intp)
+    h = 0
+    first = 0
+    for k in range(n):
+        h = max(h, k + 1)  # x_k is its own neighbour, and so is every x_j it passed before
+        while h < n:
+            d = x[h] - x[k]
+            if not d * d <= r2:
+                break
+            h += 1
+        hi[k] = h
+        while True:  # ends at first = k at the latest (d = 0)
+            d = x[k] - x[first]
+            if d * d <= r2:
+                break
+            first += 1
+        lo[k] = first
+    return lo, hi
+
+
+@numba.njit(cache=True)
+def _ascending_labels(x, eps, min_count):
+    """Labels of ascending ``x`` (see :func:`_dbscan_ascending`), core points having at least
+    ``min_count`` neighbours (themselves included)."""
+    lo, hi = _ranges(x, eps)
+    n = x.shape[0]
+    labels = np.full(n, -1, np.intp)
+    label = -1
+    end = 0  # where the previous cluster's span ends
+    prev = -1  # the last core point met
+    lo_first = 0  # the first neighbour of the current cluster's first core point
+    for c in range(n):
+        if hi[c] - lo[c] < min_count:
+            continue
+        if prev < 0 or hi[prev] <= c:  # not a neighbour of the last core: a new cluster
+            if prev >= 0:
+                stop = hi[prev]
+                labels[max(lo_first, end) : stop] = label
+                end = stop
+            label += 1
+            lo_first = lo[c]
+        prev = c
+    if prev >= 0:
+        labels[max(lo_first, end) : hi[prev]] = label
+    return labels
+
+
+def _min_count(n: int, min_samples: float) -> int | None:
+    """The least neighbour count of a core point; None where no point can be core."""
     if not min_samples <= n:  # a neighbourhood holds at most n points (also catches NaN)
-        return _NO_SPANS
+        return None
     # Counts are integers: count >= min_samples iff count >= ceil(min_samples); every point
     # counts itself, so min_samples <= 1 makes every point core.
-    min_count = math.ceil(max(min_samples, 1.0))
+    return math.ceil(max(min_samples, 1.0))
 
-    # hi[k] = one past the last j with (x_j - x_k)**2 <= eps**2.  Guess it as
-    # #{j : x_j < c_k} with c_k = fl(x_k + e), e slightly below eps so that the guess can only
-    # fall short: with M = max|x| and u = 2**-53, c_k - x_k <= e + u (M + eps) <= eps (real
-    # arithmetic) because delta >= u (M + 2 eps) covers the rounding of e and of c_k.  Every
-    # x_j in [x_k, c_k] then has fl(x_j - x_k) <= fl(c_k - x_k) <= eps (rounding is monotone),
-    # so it passes the exact test.  The test is monotone in x_j, so the guess is exact iff
-    # the first point it leaves out, x[hi[k]], fails the test -- checked below for all k
-    # (this also catches an x_j == c_k, which the tie order below leaves out).
-    big = max(-float(x[0]), float(x[-1])) + eps
-    if not (2.0**-900 < eps and big < 2.0**900):  # keep delta normal, sums finite
-        return None
-    delta = big * 2.0**-50
-    e = eps - delta
-    if not e > 0.0:  # |x| too large relative to eps for this margin
-        return None
-    buf = np.empty(2 * n + 1)  # [c_0 .. c_{n-1}, x_0 .. x_{n-1}, +inf]
-    np.add(x, e, out=buf[:n])
-    buf[n:-1] = x
-    buf[-1] = np.inf
-    xs = buf[n:]  # x followed by a sentinel that fails every test
-    # One stable sort merges the two ascending runs (cheaper than n binary searches); on ties
-    # c_k sorts before x_j.  rank[i] = position of buf[i] in the merged order, so
-    # rank[k] = k + #{j : x_j < c_k} and rank[n + j] = j + #{k : c_k <= x_j}.
-    rank = np.empty(2 * n, dtype=np.intp)
-    rank[np.argsort(buf[:-1], kind="stable")] = ramp(2 * n)
-    hi = rank[:n] - ramp(n)
-    # d[k] = fl(x[hi[k]] - x_k) >= 0 (c_k >= x_k); squaring is monotone on d >= 0, so the
-    # smallest d decides whether every d**2 exceeds eps**2.
-    d = xs[hi]
-    d -= x
-    d_min = float(d.min())
-    if not d_min * d_min > eps * eps:
-        # Some point just above c_k passes after all (exact ties, as on grid data; essentially
-        # never on bireach's continuous samples): let the general path decide.
-        return None
-    # By symmetry lo[j] = #{k : hi[k] <= j} = #{k : c_k <= x_j} = rank[n + j] - j, so the
-    # neighbour count of k (itself included) is hi[k] - lo[k] = rank[k] - rank[n + k].
-    core = np.flatnonzero(rank[:n] - rank[n:] >= min_count)  # positions of the core points
+
+def _ascending_spans(x: np.ndarray, eps: float, min_samples: float) -> _Spans:
+    """The neighbourhoods and clusters of ascending, finite, unweighted ``x`` with n > 11: the
+    clusters' core points and spans (:class:`_Spans`; no core point: all noise)."""
+    min_count = _min_count(x.shape[0], min_samples)
+    if min_count is None:
+        return _NO_SPANS
+    lo, hi = _ranges(x, eps)
+    core = np.flatnonzero(hi - lo >= min_count)  # positions of the core points
     if core.size == 0:
         return _NO_SPANS
     # Consecutive core points c < c' are in one cluster iff they are neighbours, i.e.
     # hi[c] > c' (and then so are all points between them); a cluster ends at each split.
     h = hi[core]
     split = np.flatnonzero(h[:-1] <= core[1:])
-    if split.size >= _MAX_LOOP_CLUSTERS:  # many tiny clusters: the vectorised path is faster
-        return None
-    return _Spans(core, split, h, rank)
+    return _Spans(core, split, h, lo)
 
 
-def _dbscan_ascending(x: np.ndarray, eps: float, min_samples: float) -> np.ndarray | None:
-    """Fast path for ascending, finite, unweighted ``x`` with n > 11 (bireach's call).
+def _dbscan_ascending(x: np.ndarray, eps: float, min_samples: float) -> np.ndarray:
+    """Ascending, finite, unweighted ``x`` with n > 11 (bireach's call), in one compiled pass.
 
     Works on the n points directly: duplicates get identical neighbourhood ranges, so they
-    need no special care.  Returns None, leaving the decision to the general path, when it
-    cannot certify its neighbourhood ranges -- a point within a few ulps (of max|x|) of a
-    range boundary (exact ties, e.g. grid data), or magnitudes too large relative to ``eps``
-    -- or when there are more than ``_MAX_LOOP_CLUSTERS`` clusters.
+    need no special care. Cluster i spans [lo of its first core, hi of its last core): every
+    point in there is within eps of one of its core points (neighbourhoods are intervals),
+    and no other point is. Clusters are numbered left to right (sklearn meets their cores in
+    index order); where two spans overlap, the border points there keep the left (smaller)
+    label, as in sklearn, so span i + 1 starts no earlier than span i ends.
     """
-    spans = _ascending_spans(x, eps, min_samples)
-    if spans is None or spans.core.size == 0:
-        return None if spans is None else np.full(x.shape[0], -1, dtype=np.intp)
-    n = x.shape[0]
-    core, split, h, rank = spans
-    # Cluster i spans [lo of its first core, hi of its last core): every point in there is
-    # within eps of one of its core points (neighbourhoods are intervals), and no other
-    # point is.  Clusters are numbered left to right (sklearn meets their cores in index
-    # order); where two spans overlap, the border points there keep the left (smaller)
-    # label, as in sklearn, so span i + 1 starts no earlier than span i ends.
-    firsts = [int(core[0]), *core[split + 1].tolist()]
-    ends = [*h[split].tolist(), int(h[-1])]
-    labels = np.full(n, -1, dtype=np.intp)
-    end = 0
-    for label, (first, stop) in enumerate(zip(firsts, ends, strict=True)):
-        lo_first = int(rank[n + first]) - first
-        labels[max(lo_first, end) : stop] = label
-        end = stop
-    return labels
+    min_count = _min_count(x.shape[0], min_samples)
+    if min_count is None:
+        return np.full(x.shape[0], -1, dtype=np.intp)
+    return _ascending_labels(x, eps, min_count)
 
 
-def _dbscan_sorted(x: np.ndarray, eps: float, min_samples: float) -> np.ndarray | None:
+def _dbscan_sorted(x: np.ndarray, eps: float, min_samples: float) -> np.ndarray:
     """Unweighted, finite ``x`` in any order with n > 11 (occluded-particles' call): the
     ascending path's clusters of the sorted copy, renumbered as sklearn numbers them (by the
     smallest original index of a core point, :func:`_cluster_numbers`); a border point between
-    two clusters takes the smaller of their labels. None where the ascending path defers.
+    two clusters takes the smaller of their labels.
 
     Duplicates need no stable sort: equal values share neighbourhood, core status and label.
     """
     n = x.shape[0]
     order = np.argsort(x)
     spans = _ascending_spans(x[order], eps, min_samples)
-    if spans is None or spans.core.size == 0:
-        return None if spans is None else np.full(n, -1, dtype=np.intp)
-    core, split, h, rank = spans
+    if spans.core.size == 0:
+        return np.full(n, -1, dtype=np.intp)
+    core, split, h, lo = spans
     # cluster i holds the core points core[starts[i] : starts[i + 1]]
     starts = np.concatenate(([0], split + 1))
     first_index = np.minimum.reduceat(order[core], starts)
@@ -371,7 +378,7 @@ def _dbscan_sorted(x: np.ndarray, eps: float, min_samples: float) -> np.ndarray 
     end = 0
     prev = -1
     for label, first, stop in zip(number.tolist(), firsts, ends, strict=True):
-        lo_first = int(rank[n + first]) - first
+        lo_first = int(lo[first])
         if lo_first < end:  # border points of both this cluster and the previous one
             sorted_labels[lo_first:end] = min(prev, label)
         sorted_labels[max(lo_first, end) : stop] = label
@@ -579,7 +586,7 @@ def dbscan_1d(
     # Non-finite input that looks ascending goes on to the check below.
     if _fast_route_applies(x, w):
         labels = _dbscan_ascending(x, eps, min_samples)
-        if labels is not None:
+        if labels is not None:  # (a test switches the fast paths off this way)
             return labels
     if not np.isfinite(x).all():
         raise ValueError("x must be finite")
