@@ -33,9 +33,10 @@ def warm_up_compiled() -> None:
     few tenths of a second, or compiled (some seconds) the first time on a machine."""
     from ..geometry import visibility
     from . import occluded_particles
+    from .shared import dbscan1d, reachability
 
-    visibility.warm_up()
-    occluded_particles.warm_up()
+    for module in (visibility, reachability, dbscan1d, occluded_particles):
+        module.warm_up()
 
 
 def installed() -> dict[str, str]:

@@ -565,6 +565,13 @@ def _dbscan_general(
     return labels
 
 
+def warm_up() -> None:
+    """Load (or compile) the compiled loops of both fast paths."""
+    x = np.arange(2.0 * (_BRUTE_MAX_N + 1))
+    dbscan_1d(x, 1.5, 2.0)
+    dbscan_1d(x[::-1].copy(), 1.5, 2.0)
+
+
 def dbscan_1d(
     x: np.ndarray,
     eps: float,

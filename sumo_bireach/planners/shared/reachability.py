@@ -25,6 +25,7 @@ from __future__ import annotations
 from collections.abc import Iterator, Mapping
 from typing import Any
 
+import numba
 import numpy as np
 
 from ...caches import cache
@@ -124,25 +125,8 @@ class ReachGeometry:
             index into ``cand`` (ascending) and the zone; and the matching point in cell
             coordinates.
         """
-        x = s * (1.0 / GRID_M)
-        k = x.astype(np.int64)
-        np.maximum(k, 0, out=k)
-        np.minimum(k, self.n_grid - 1, out=k)
-        cand = self.any2[k].nonzero()[0]
-        if not len(cand):
-            e = np.zeros(0, dtype=np.int64)
-            return cand, e, e, np.zeros(0)
-        kc = k[cand]
-        frac = x[cand]
-        frac -= kc
-        cc, jj = self.member2[kc].nonzero()
-        flat = kc[cc]
-        flat *= len(self.zones)
-        flat += jj
-        xm = self.dmatch_x[flat]
-        xm *= frac[cc]
-        xm += self.match_x[flat]
-        return cand, cc, jj, xm
+        return _pairs(np.asarray(s, dtype=float), 1.0 / GRID_M, self.n_grid, self.any2,
+                      self.member2, self.match_x, self.dmatch_x)
 
     def cells(self, vis: Visibility) -> tuple[np.ndarray, np.ndarray]:
         """(visible per cell, exclusive prefix count of visible cells) at this step."""
@@ -178,27 +162,74 @@ class ReachGeometry:
         xa <= xb, xb inside the window); the indicator at xa where the stretch is empty, or
         everywhere with ``initial_only``."""
         visible, cum = cells
-        xa_cl = np.maximum(xa, self.floor_x[jj])
-        ka = xa_cl.astype(np.int64)
+        return _visible_fraction(visible, cum, self.floor_x, jj, xa, xb, initial_only)
+
+
+@numba.njit(cache=True)
+def _pairs(s, inv_grid, n_grid, any2, member2, match_x, dmatch_x):
+    """ReachGeometry.pairs' loop: grid cell k = trunc(s / GRID_M) clipped to the grid; per zone
+    of the cell, the matching point dmatch·(x - k) + match (cell coordinates)."""
+    n, nz = s.shape[0], member2.shape[1]
+    cand = np.empty(n, np.intp)
+    cc = np.empty(n * nz, np.intp)
+    jj = np.empty(n * nz, np.intp)
+    xm = np.empty(n * nz)
+    n_cand = n_pair = 0
+    for i in range(n):
+        x = s[i] * inv_grid
+        k = min(max(np.int64(x), 0), n_grid - 1)
+        if not any2[k]:
+            continue
+        frac = x - k
+        for j in range(nz):
+            if member2[k, j]:
+                flat = k * nz + j
+                cc[n_pair] = n_cand
+                jj[n_pair] = j
+                xm[n_pair] = dmatch_x[flat] * frac + match_x[flat]
+                n_pair += 1
+        cand[n_cand] = i
+        n_cand += 1
+    return cand[:n_cand].copy(), cc[:n_pair].copy(), jj[:n_pair].copy(), xm[:n_pair].copy()
+
+
+@numba.njit(cache=True)
+def _visible_fraction(visible, cum, floor_x, jj, xa, xb, initial_only):
+    """ReachGeometry.visible_fraction's loop: per pair, the prefix counts at both ends (the
+    partial cells by their fractions), over the length; the indicator at xa if empty."""
+    out = np.empty(xa.shape[0])
+    for p in range(xa.shape[0]):
+        a = xa[p]
+        a_cl = max(a, floor_x[jj[p]])
+        ka = np.int64(a_cl)
+        at_a = 1.0 if (visible[ka] and a >= a_cl) else 0.0
         if initial_only:
-            return (visible[ka] & (xa >= xa_cl)).astype(float)
-        kb = xb.astype(np.int64)
-        fb = xb - kb
-        fb *= visible[kb]
-        fb += cum[kb]
-        fa = xa_cl - ka
-        fa *= visible[ka]
-        fa += cum[ka]
-        fb -= fa
-        length = xb - xa
-        empty = length <= 1e-9
-        if empty.any():
-            length[empty] = 1.0
-            fb[empty] = visible[ka[empty]] & (xa[empty] >= xa_cl[empty])
+            out[p] = at_a
+            continue
+        b = xb[p]
+        kb = np.int64(b)
+        fb = (b - kb) * (1.0 if visible[kb] else 0.0) + cum[kb]
+        fb -= (a_cl - ka) * (1.0 if visible[ka] else 0.0) + cum[ka]
+        length = b - a
+        if length <= 1e-9:
+            length = 1.0
+            fb = at_a
         fb /= length
-        np.minimum(fb, 1.0, out=fb)
-        fb[fb > 1.0 - _FULL_TOL] = 1.0
-        return fb
+        fb = min(fb, 1.0)
+        out[p] = 1.0 if fb > 1.0 - _FULL_TOL else fb
+    return out
+
+
+def warm_up() -> None:
+    """Load (or compile) the compiled loops with the argument types the filter passes."""
+    frozen = np.zeros(2), np.zeros((2, 1), dtype=bool), np.zeros(2, dtype=bool)
+    for arr in frozen:
+        arr.flags.writeable = False  # as ReachGeometry's arrays
+    table, member2, any2 = frozen
+    _, _, jj, xm = _pairs(np.zeros(1), 1.0 / GRID_M, 2, any2, member2, table, table)
+    vis = np.zeros(2, dtype=bool)
+    for initial_only in (False, True):
+        _visible_fraction(vis, np.zeros(2), table, jj, xm, xm, initial_only)
 
 
 @cache(maxsize=256)
