@@ -1,0 +1,75 @@
+"""The compiled loops (numba): ``warm_up_compiled`` loads every one of them with the argument
+types the simulations pass, so that a sweep's worker, warmed up before its clock starts,
+compiles nothing in its first timed simulation."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import sumo_bireach
+
+ROOT = Path(__file__).resolve().parents[1]
+PKG = Path(sumo_bireach.__file__).parent
+
+# every module with compiled loops, and the loops the package calls from Python
+COMPILED = {
+    "sumo_bireach.geometry.visibility": ("_star",),  # (_np_min is compiled into it)
+    "sumo_bireach.planners.shared.reachability": ("_pairs", "_visible_fraction"),
+    "sumo_bireach.planners.shared.dbscan1d": ("_ranges", "_ascending_labels"),
+    "sumo_bireach.planners.occluded_particles": ("_near", "_count"),
+}
+
+# In a fresh process: warm up, count each loop's compiled signatures, run every built-in
+# planner on a real network in both traffic models, count again.
+_SCRIPT = """
+import importlib, json, sys
+from dataclasses import replace
+from sumo_bireach.config import Config, TrafficModel
+from sumo_bireach.network import cached_roadmap
+from sumo_bireach.planners.registry import KNOWN, warm_up_compiled
+from sumo_bireach.runner.episode.loop import run_episode
+from sumo_bireach.scenario import generate_scenario
+
+compiled = json.loads(sys.argv[2])
+warm_up_compiled()
+def signatures():
+    return {f"{m}.{f}": len(getattr(importlib.import_module(m), f).signatures)
+            for m, fs in compiled.items() for f in fs}
+before = signatures()
+outcomes = []
+for model in ("constant", "sumo"):
+    cfg = Config()
+    cfg = replace(cfg, traffic=replace(cfg.traffic, model=TrafficModel(model)))
+    rm = cached_roadmap(sys.argv[1], cfg.world)
+    for planner in KNOWN:
+        row = run_episode(rm, generate_scenario(rm, 0, 3, cfg), planner, cfg).row
+        outcomes.append(row["error"])
+print(json.dumps({"before": before, "after": signatures(), "errors": outcomes}))
+"""
+
+
+@pytest.mark.sumo
+def test_warm_up_covers_what_the_simulations_call():
+    out = subprocess.run(
+        [sys.executable, "-c", _SCRIPT, str(ROOT / "networks" / "austin-152388954"),
+         json.dumps(COMPILED)], capture_output=True, text=True, check=True, cwd=ROOT)
+    got = json.loads(out.stdout.strip().splitlines()[-1])
+    assert not any(got["errors"])
+    assert all(n >= 1 for n in got["before"].values())  # each loop was loaded by the warm-up
+    assert got["after"] == got["before"]  # and no simulation compiled another variant
+
+
+@pytest.mark.unit
+def test_every_module_with_compiled_loops_is_listed():
+    """A new compiled loop must join COMPILED above (and warm_up_compiled)."""
+    users = set()
+    for path in PKG.rglob("*.py"):
+        if "@numba.njit" in path.read_text():
+            parts = path.relative_to(PKG.parent).with_suffix("").parts
+            users.add(".".join(parts))
+    assert users == set(COMPILED)
