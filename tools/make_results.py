@@ -73,7 +73,7 @@ def _machine() -> str:
 
     versions = ", ".join(f"{d} {metadata.version(d)}" for d in
                          ("sumo-bireach", "eclipse-sumo", "libsumo", "numpy", "shapely",
-                          "scikit-learn"))
+                          "scikit-learn", "numba"))
     return (f"{os.cpu_count()} cores ({cpu}), Python {platform.python_version()} on "
             f"{platform.system()} {platform.machine()}; {versions}")
 
