@@ -40,11 +40,23 @@ def tool_path(name: str) -> str:
 
 
 @cache(maxsize=None)
-def sumo_version() -> str:
-    """The SUMO version string, e.g. '1.28.0' (from the installed wheel's metadata)."""
-    for dist in ("eclipse-sumo", "libsumo"):
+def _wheel_version(*dists: str) -> str:
+    for dist in dists:
         try:
             return metadata.version(dist)
         except metadata.PackageNotFoundError:
             continue
     return "unknown"
+
+
+def sumo_version() -> str:
+    """The version of the SUMO that runs the simulations, e.g. '1.28.0': the libsumo wheel's
+    (its metadata), else the eclipse-sumo wheel's. The two wheels are released apart, so they
+    can differ; a run's row and a sweep's provenance name the simulator."""
+    return _wheel_version("libsumo", "eclipse-sumo")
+
+
+def tools_version() -> str:
+    """The version of SUMO's binaries (netconvert, polyconvert): the eclipse-sumo wheel's, else
+    the libsumo wheel's. A built network's meta.json names it."""
+    return _wheel_version("eclipse-sumo", "libsumo")

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import pytest
 import shapely
+from rebuilt_files import assert_rebuilt
 
 from sumo_bireach.config import Config
 from sumo_bireach.netbuild.baseline1 import NAME, OVERRIDES, build_network, scenarios
@@ -21,8 +22,7 @@ pytestmark = pytest.mark.unit
 def test_network_and_scenario_files_are_reproducible(tmp_path):
     out = build_network(tmp_path / NAME)
     assert load_roadmap(out).name == NAME  # scenario seeds derive from this name
-    for name in ("net.net.xml.gz", "buildings.poly.xml.gz", "meta.json"):
-        assert (out / name).read_bytes() == (NET / name).read_bytes(), name
+    assert_rebuilt(out, NET)
     for sc in scenarios(NET):
         committed = read_scenario(ROOT / "scenarios" / f"{NAME}-{sc.index}.toml")
         assert committed.network == NAME

@@ -11,6 +11,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
+from rebuilt_files import assert_rebuilt
 
 from sumo_bireach.errors import InputError
 from sumo_bireach.netbuild import build_networks
@@ -594,9 +595,7 @@ def test_committed_network_rebuilds_exactly(tmp_path):
         pytest.skip("Austin extracts (../shared/osm) or committed networks not available")
     summary = build(extracts, tmp_path / "out", city="austin", limit=1, keep_edge=True)
     assert summary.built == [committed[0].name]
-    for name in ("net.net.xml.gz", "buildings.poly.xml.gz", "meta.json"):
-        rebuilt = (tmp_path / "out" / committed[0].name / name).read_bytes()
-        assert rebuilt == (committed[0] / name).read_bytes(), name
+    assert_rebuilt(tmp_path / "out" / committed[0].name, committed[0])
 
 
 @pytest.mark.sumo

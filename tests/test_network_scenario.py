@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from rebuilt_files import assert_rebuilt
 
 from sumo_bireach.config import Config
 from sumo_bireach.errors import InputError
@@ -40,8 +41,7 @@ def test_buffer_occluders_closed_form(rm):
 
 def test_synthetic_generator_is_byte_identical(tmp_path, synthetic_dir):
     out = build_synthetic(tmp_path / "syn")
-    for name in ("net.net.xml.gz", "buildings.poly.xml.gz", "meta.json"):
-        assert (out / name).read_bytes() == (synthetic_dir / name).read_bytes(), name
+    assert_rebuilt(out, synthetic_dir)
 
 
 def test_scenarios_are_seeded_and_follow_the_spec(rm, cfg):

@@ -11,6 +11,7 @@ import signal
 import subprocess
 import sys
 import time
+from importlib import metadata
 from pathlib import Path
 
 import pytest
@@ -23,6 +24,8 @@ from sumo_bireach.planners.naive import NaivePlanner
 from sumo_bireach.records import HEADER, RESULT_COLUMNS, is_timing_column, read_runs, strip_timing
 from sumo_bireach.runner.sweep.sweep import find_networks, run_sweep
 from sumo_bireach.scenario import generate_scenario
+
+SIMULATOR = metadata.version("libsumo")
 
 pytestmark = pytest.mark.slow
 
@@ -151,7 +154,8 @@ def test_mini_sweep_rows_and_report(reference, tmp_path):
     cfg = Config()
     for r in rows:
         assert r["outcome"] in ("goal", "collision", "timeout"), r["error"]
-        assert r["config_hash"] == cfg.hash() and r["sumo_version"] and r["package_version"]
+        assert r["config_hash"] == cfg.hash() and r["package_version"]
+        assert r["sumo_version"] == SIMULATOR  # the libsumo that ran it, not the tools' wheel
         assert r["root_seed"] == "0"
     # every planner faced the same scenarios
     by_scenario: dict = {}

@@ -30,8 +30,7 @@ from ..errors import InputError, SumoError
 from ..network import RoadMap, geometry_violation, roadmap_of_net
 from ..outputs import check_output_dir
 from ..scenario import ego_start_front_s
-from ..sumo_tools import sumo_version as _sumo_version
-from ..sumo_tools import tool_path
+from ..sumo_tools import tool_path, tools_version
 from .crop import CropArm, NetInfo, edge_length_m, make_crop, read_net_info
 from .junctions import Arm, candidate_junctions, find_arm_seeds, osm_node_ids, walk_arm
 from .osm_input import (
@@ -361,7 +360,7 @@ def _build_one(
         "occluders": "buffer",
         **({"beyond_extract_bounds": beyond} if beyond else {}),
         **({"short_arms": short_arms} if short_arms else {}),
-        "sumo_version": _sumo_version(),
+        "sumo_version": tools_version(),
         "package_version": __version__,
         "built_with": ctx.built_with,
         "attribution": ATTRIBUTION,

@@ -17,7 +17,7 @@ from pathlib import Path
 from .. import __version__
 from ..errors import InputError, SumoError
 from ..outputs import check_output_dir
-from ..sumo_tools import sumo_version, tool_path
+from ..sumo_tools import tool_path, tools_version
 
 ARM_LENGTH_M = 100.0
 LANE_WIDTH_M = 3.5
@@ -132,7 +132,7 @@ def build_synthetic(out_dir: Path, force: bool = False, name: str = "synthetic",
                 for n in _ARMS
             ],
             "occluders": occluders,
-            "sumo_version": sumo_version(),
+            "sumo_version": tools_version(),
             "package_version": __version__,
             "built_with": built_with,
             "attribution": None,
