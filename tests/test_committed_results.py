@@ -61,3 +61,32 @@ def test_report_of_the_paper_scale_runs_is_its_published_table():
     published = (ROOT / "docs" / "figures" / "paper-scale" / "table.md").read_text()
     assert table_markdown(rows) == published
     assert published in (ROOT / "docs" / "results.md").read_text()
+
+
+# the columns a rerun of the same scenario may change: timings of this machine
+_TIMINGS = {"wall_time_s", "planner_mean_ms", "planner_p95_ms"}
+
+
+@pytest.mark.skipif(not (DATA / "paper-scale" / "runs.csv.gz").is_file(),
+                    reason="no paper-scale sweep committed yet")
+def test_the_paper_scale_runs_are_whole_stages_that_contain_the_headline():
+    """The paper-scale sweep grows in stages (--scenarios 300, 650, ... resumed): every
+    intersection has every planner's runs of the same scenario indices 0..N-1, and the runs of
+    the headline's scenarios are the headline's runs (same scenarios, config and planners)."""
+    rows = read_rows(DATA / "paper-scale" / "runs.csv.gz")
+    planners = sorted({r["planner"] for r in rows})
+    n = 1 + max(int(r["scenario_index"]) for r in rows)
+    keys = {(r["network"], int(r["scenario_index"]), r["planner"]) for r in rows}
+    nets = {r["network"] for r in rows}
+    assert len(keys) == len(rows) == len(nets) * n * len(planners)
+    assert all(r["outcome"] != "error" for r in rows)
+    feas = _feasibility(DATA / "paper-scale")
+    assert {(f["network"], int(f["scenario_index"])) for f in feas} == {k[:2] for k in keys}
+    head = {(r["network"], int(r["scenario_index"]), r["planner"]): r
+            for r in read_rows(DATA / "runs.csv.gz") if r["planner"] in planners}
+    assert head and set(head) <= keys
+    mine = {(r["network"], int(r["scenario_index"]), r["planner"]): r for r in rows}
+    for k, r in head.items():
+        a = {c: v for c, v in r.items() if c not in _TIMINGS}
+        b = {c: v for c, v in mine[k].items() if c not in _TIMINGS}
+        assert a == b, k

@@ -34,3 +34,41 @@ def test_the_paper_scale_section_publishes_and_tables_its_sweep(tmp_path, monkey
     rows = read_rows(data / "paper-scale" / "runs.csv.gz")
     assert len(rows) == 4 and table_markdown(rows) == table
     assert (data / "paper-scale" / "feasibility.csv.gz").is_file()
+
+
+def _sweep(out: Path, scenarios: int, planners: str) -> str:
+    proc = subprocess.run([sys.executable, "-m", "sumo_bireach.cli", "sweep",
+                           str(ROOT / "networks" / "synthetic"), "--scenarios", str(scenarios),
+                           "--planners", planners, "--out", str(out), "--no-progress",
+                           "--jobs", "1"], cwd=ROOT, check=True, capture_output=True, text=True)
+    return proc.stdout
+
+
+def test_a_new_machine_resumes_from_the_committed_runs(tmp_path, monkeypatch):
+    """The published copies seed the sweep folders a fresh checkout lacks: the sweeps then find
+    every run done, and paper-scale starts from the headline's runs of its planners (the same
+    scenarios under the same config), so only the scenarios beyond the headline's run."""
+    tool = load_tool("make_results")
+    data, old, new = tmp_path / "data", tmp_path / "old", tmp_path / "new"
+    monkeypatch.setattr(tool, "DATA", data)
+    _sweep(old / "paper", 2, "naive,oracle,bireach")
+    tool._publish(old / "paper", data)
+
+    assert tool.restore(new, data) == ["paper"]
+    assert tool.restore(new, data) == []  # never over a folder that has runs
+    assert (new / "paper" / "runs.csv").read_bytes() == (old / "paper" / "runs.csv").read_bytes()
+    assert "6 runs requested, 6 already done" in _sweep(new / "paper", 2, "naive,oracle,bireach")
+
+    monkeypatch.setattr(tool, "PAPER_SCALE_PLANNERS", "bireach,naive")
+    assert tool.seed_paper_scale(new) == 4  # 2 scenarios x (bireach, naive); no oracle
+    assert tool.seed_paper_scale(new) == 0  # paper-scale has runs: left alone
+    seeded = read_rows(new / "paper-scale" / "runs.csv")
+    assert {r["planner"] for r in seeded} == {"bireach", "naive"}
+    out = _sweep(new / "paper-scale", 3, "bireach,naive")
+    assert "6 runs requested, 4 already done" in out
+    rows = read_rows(new / "paper-scale" / "runs.csv")
+    assert len(rows) == 6
+    key = ("network", "scenario_index", "planner")
+    kept = {tuple(r[k] for k in key): r for r in rows}
+    for r in seeded:  # the seeded rows are kept as they were
+        assert kept[tuple(r[k] for k in key)] == r

@@ -19,8 +19,12 @@ stopped, so an interrupted regeneration continues when rerun with the same argum
 - RESULTS/paper-scale (with --paper-scale N): Table 1 at the paper's scale, N scenarios per
   intersection of root seed 0, for the planners the paper compares (bireach, occluded-particles)
   with naive, bireach-plus and the feasibility verdict (the oracle and leading-edge, which cost
-  as much again, are left to the headline). A long sweep: it resumes across sittings, and once
-  it has rows it is published and tabled on every regeneration.
+  as much again, are left to the headline). A long sweep: it starts from the headline's runs
+  of its planners (the same scenarios), resumes across sittings, grows in whole stages (say 300,
+  650, 1000), and once it has rows it is published and tabled on every regeneration.
+
+A sweep folder that RESULTS lacks is first seeded from its committed copy in docs/data/, so a
+fresh checkout runs only what is missing.
 
 Their runs (and feasibility verdicts) are copied compressed into docs/data/ (the headline's at
 its top, so that `sumo-bireach report docs/data` rebuilds docs/figures/sweep/table.md).
@@ -46,6 +50,8 @@ PLANNERS = "bireach,bireach-plus,leading-edge,occluded-particles,naive,oracle"
 REACTING_PLANNERS = "bireach,bireach-plus,leading-edge,occluded-particles,naive"
 PAPER_SCALE_PLANNERS = "bireach,bireach-plus,occluded-particles,naive"
 CURVE_SPEEDS = (2, 3, 6, 8, 12)
+SIDE_SWEEPS = ("seed1", *(f"curve-vh{v}" for v in CURVE_SPEEDS), "bireach-cutout",
+               "traffic-sumo")
 DEFAULT_HIDDEN_SPEED = 4
 PAPER = {"bireach": (0.20, "10 out of 74"), "occluded-particles": (1.70, "0 out of 74")}
 DATA = ROOT / "docs" / "data"
@@ -110,8 +116,72 @@ def _publish(results: Path, dst: Path) -> None:
     shutil.copy(results / "config.toml", dst / "config.toml")
 
 
+def _gunzip_copy(src: Path, dst: Path) -> None:
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    tmp = dst.with_name(dst.name + ".part")
+    with gzip.open(src, "rb") as fh, open(tmp, "wb") as out:
+        shutil.copyfileobj(fh, out)
+    tmp.replace(dst)
+
+
+def restore(results: Path, data: Path = DATA) -> list[str]:
+    """Seed every sweep folder that ``results`` lacks from its published copy in ``data`` (the
+    headline's at the top, the others in sub-folders), so that a regeneration on a new machine
+    resumes from the committed runs instead of running them again. The sweeps then check the
+    seeded rows' provenance (config, seed, versions) as they check their own. Returns the
+    folders seeded."""
+    seeded = []
+    for name in ("paper", *SIDE_SWEEPS, "paper-scale"):
+        src = data if name == "paper" else data / name
+        dst = results / name
+        if (dst / "runs.csv").exists() or not (src / "runs.csv.gz").is_file():
+            continue
+        _gunzip_copy(src / "runs.csv.gz", dst / "runs.csv")
+        if (src / "feasibility.csv.gz").is_file():
+            _gunzip_copy(src / "feasibility.csv.gz", dst / "feasibility.csv")
+        shutil.copy(src / "config.toml", dst / "config.toml")
+        seeded.append(name)
+    return seeded
+
+
+def seed_paper_scale(results: Path) -> int:
+    """Start RESULTS/paper-scale from the headline sweep's runs of the planners it shares: the
+    same scenarios (root seed 0, indices below the headline's count) under the same config are
+    the same runs, so they are not run again. Only when paper-scale has no runs yet and the
+    headline's config is the one paper-scale will run (the default); returns the rows taken."""
+    import csv
+
+    from sumo_bireach.config import Config
+
+    src, dst = results / "paper", results / "paper-scale"
+    if (dst / "runs.csv").exists() or not (src / "runs.csv").is_file():
+        return 0
+    if (src / "config.toml").read_text() != Config().to_toml():
+        return 0
+    keep = set(PAPER_SCALE_PLANNERS.split(","))
+    lines = (src / "runs.csv").read_text().splitlines(keepends=True)
+    head = next(csv.reader([lines[0]]))
+    col = head.index("planner")
+    kept = [ln for ln in lines[1:] if next(csv.reader([ln]))[col] in keep]
+    dst.mkdir(parents=True, exist_ok=True)
+    shutil.copy(src / "config.toml", dst / "config.toml")
+    if (src / "feasibility.csv").is_file():
+        shutil.copy(src / "feasibility.csv", dst / "feasibility.csv")
+    tmp = dst / "runs.csv.part"
+    tmp.write_text(lines[0] + "".join(kept))
+    tmp.replace(dst / "runs.csv")
+    return len(kept)
+
+
 def _sweeps(args, results: Path) -> dict[str, float]:
     """Run (or resume) every sweep; returns the minutes each took this time."""
+    for name in restore(results):
+        print(f"make_results: {results / name} seeded from its committed runs", flush=True)
+    if args.paper_scale:
+        n = seed_paper_scale(results)
+        if n:
+            print(f"make_results: {results / 'paper-scale'} starts from the headline's {n} "
+                  "runs of the same scenarios", flush=True)
     jobs = ["--jobs", str(args.jobs)] if args.jobs else []
     side = str(args.side_scenarios)
     took: dict[str, float] = {}
@@ -234,8 +304,7 @@ def main(argv: list[str] | None = None) -> int:
     _cli("report", str(results / "seed1"), "--out", str(FIGS / "seed1"))
     _cli("report", str(results / "traffic-sumo"), "--out", str(FIGS / "traffic-sumo"))
     _publish(results / "paper", DATA)
-    for name in ("seed1", *(f"curve-vh{v}" for v in CURVE_SPEEDS), "bireach-cutout",
-                 "traffic-sumo"):
+    for name in SIDE_SWEEPS:
         _publish(results / name, DATA / name)
 
     paper_scale_md = _paper_scale(results)
