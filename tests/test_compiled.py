@@ -22,6 +22,7 @@ COMPILED = {
     "sumo_bireach.planners.shared.reachability": ("_pairs", "_visible_fraction"),
     "sumo_bireach.planners.shared.dbscan1d": ("_ranges", "_ascending_labels"),
     "sumo_bireach.planners.occluded_particles": ("_near", "_count"),
+    "sumo_bireach.planners.shared.gates": ("_clear",),
 }
 
 # In a fresh process: warm up, count each loop's compiled signatures, run every built-in

@@ -312,21 +312,15 @@ def _plans_clear_by_definition(s, t, gates, agents, s0, v0, clear_s, observed_cl
     return ~bad
 
 
-@pytest.mark.parametrize("by_zone", [True, False])
 @pytest.mark.parametrize("monotone", [True, False])
-@pytest.mark.parametrize("seed", range(4))
-def test_plans_clear_agrees_with_its_definition_on_random_plans(rm, seed, monotone, by_zone,
-                                                                monkeypatch):
-    """The check (per zone only the plans and the steps that come within its reach, the upper
-    ends of the overlap intervals only where observed vehicles need them) decides exactly as the
-    definition does, on every gate of a real network's busiest routes, for random plans,
-    phantoms and observed vehicles; also for plans that go back and forth (the windows assume
-    no monotonicity) and with the gates' own clearing points (the defaults). Both ways (zone
-    by zone, all zones at once) are checked."""
-    from sumo_bireach.planners.shared import gates as gates_mod
+@pytest.mark.parametrize("seed", range(6))
+def test_plans_clear_agrees_with_its_definition_on_random_plans(rm, seed, monotone):
+    """The check (a compiled loop over plans, zones and steps that stops at a plan's first
+    conflict, the upper ends of the overlap intervals only where observed vehicles need them)
+    decides exactly as the definition does, on every gate of a real network's busiest routes,
+    for random plans, phantoms and observed vehicles; also for plans that go back and forth
+    and with the gates' own clearing points (the defaults)."""
     from sumo_bireach.planners.shared.gates import plans_clear
-
-    monkeypatch.setattr(gates_mod, "BY_ZONE_MIN_POINTS", 0 if by_zone else 1 << 60)
 
     rng = np.random.default_rng(seed)
     outcomes = np.zeros(2, dtype=int)  # plans found not clear, clear
@@ -401,20 +395,15 @@ def test_leading_edges_of_all_zones_at_once_equal_each_path_visibility(rm_open):
 
 
 @pytest.mark.unit
-@pytest.mark.parametrize("by_zone", [True, False])
-def test_plans_clear_checks_the_step_into_a_zone_that_ends_past_its_clearing_point(
-        rm, by_zone, monkeypatch):
+def test_plans_clear_checks_the_step_into_a_zone_that_ends_past_its_clearing_point(rm):
     """A plan that jumps within one step from short of a zone's reach to past its clearing point
-    is caught on that step (its end is in reach while its start is before clearing): the
-    per-zone window of steps starts one step before the first time in reach."""
-    from sumo_bireach.planners.shared import gates as gates_mod
-    from sumo_bireach.planners.shared.gates import plans_clear, reach_cells
+    is caught on that step (its end is in reach while its start is before clearing)."""
+    from sumo_bireach.planners.shared.gates import plans_clear
 
-    monkeypatch.setattr(gates_mod, "BY_ZONE_MIN_POINTS", 0 if by_zone else 1 << 60)
     route = next(r for r in rm.movements.values()
                  if gates_for_route(rm, r, 4.5, 1.8, 4.5, 1.8, 0.5))
     gate = gates_for_route(rm, route, 4.5, 1.8, 4.5, 1.8, 0.5)[0]
-    k_a, _ = (int(x[0]) for x in reach_cells((gate,)))
+    k_a = int(np.flatnonzero(np.isfinite(gate._route_grid[0]))[0])  # the first cell in reach
     s_in = (k_a + 0.5) * GRID_M  # in reach at t = 0.1 s
     s = np.array([[[s_in - 10.0, s_in - 10.0, s_in]]])  # (1, 1, 3)
     t = np.array([0.0, 0.05, 0.1])

@@ -33,9 +33,9 @@ def warm_up_compiled() -> None:
     few tenths of a second, or compiled (some seconds) the first time on a machine."""
     from ..geometry import visibility
     from . import occluded_particles
-    from .shared import dbscan1d, reachability
+    from .shared import dbscan1d, gates, reachability
 
-    for module in (visibility, reachability, dbscan1d, occluded_particles):
+    for module in (visibility, reachability, dbscan1d, occluded_particles, gates):
         module.warm_up()
 
 

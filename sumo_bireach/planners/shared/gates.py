@@ -10,6 +10,7 @@ from __future__ import annotations
 import functools
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 from ...caches import cache
@@ -19,8 +20,6 @@ from .overlap import OverlapTable, overlap_tables
 
 # Paths closer than this (m) run along the same lane: the zone is a merge, not a crossing.
 _COINCIDE_M = 0.5
-# plans_clear checks zone by zone from this many plan points (P·C·T) on.
-BY_ZONE_MIN_POINTS = 8192
 # A standing ego may have rolled this far (m) past where its plan stopped it; it may stay there.
 _STANDING_TOL_M = 0.1
 
@@ -148,131 +147,97 @@ def plans_clear(s: np.ndarray, t: np.ndarray, gates: list[Gate] | tuple[Gate, ..
             if np.isfinite(ag.phantom_front_s) or ag.observed]
     if not keep:
         return np.ones(s.shape[:2], dtype=bool)
-    look = s
-    if v0 <= 1e-3:  # standing: it may stay where SUMO let it come to rest
-        look = np.where(np.abs(s - s0) <= 1e-9, s - _STANDING_TOL_M, s)
-    cell = np.floor(look * (1.0 / GRID_M)).astype(np.int64)
     # Every grid entry is either an interval (lo <= hi, both finite) or "no overlap" (+inf,
     # -inf), so a finite lo already says the ego is in overlap reach, and an other's position
     # o >= lo can only hold there: the upper ends are needed only for the observed vehicles.
     lo_g, hi_g = stacked_grids(tuple(gates[k] for k in keep))
-    np.minimum(cell, lo_g.shape[1] - 1, out=cell)
-    np.maximum(cell, 0, out=cell)
-    args = (s, t, cell, lo_g, hi_g, keep, gates, agents, clear_s, observed_clear_s)
-    # Two exact ways (both tested against the definition): every zone at once, or zone by zone
-    # on only what comes within its reach, which pays its Python loop back on large checks.
-    return _clear_by_zone(*args) if s.size >= BY_ZONE_MIN_POINTS else _clear_stacked(*args)
-
-
-def _clear_stacked(s: np.ndarray, t: np.ndarray, cell: np.ndarray, lo_g: np.ndarray,
-                   hi_g: np.ndarray, keep: list[int], gates, agents, clear_s, observed_clear_s
-                   ) -> np.ndarray:
-    """:func:`plans_clear` with every zone at once: (G, P, C, T) overlap intervals from the
-    gates' stacked grids (``cell``: the plans' grid cells, clipped to them)."""
-    lo = np.take(lo_g, cell, axis=1)
-    lo_p = np.minimum(lo[..., :-1], lo[..., 1:])  # per step [t_j, t_j+1]
-    g_clear = np.array([gates[k].clear_s if clear_s is None else clear_s[k] for k in keep])
-    before = s[None] < g_clear[:, None, None, None]  # (G, P, C, T)
-    front0 = np.array([agents[k].phantom_front_s for k in keep])
-    speed = np.array([agents[k].phantom_speed_mps for k in keep])
-    has = np.isfinite(front0)
-    front = np.where(has, front0, -np.inf)[:, None] + speed[:, None] * t[None, 1:]  # (G, T-1)
-    for j, k in enumerate(keep):
-        if has[j] and agents[k].phantom_start is not None:
-            front[j] = agents[k].phantom_front(t[1:])
-    hit = front[:, None, None, :] >= lo_p  # in overlap reach and the phantom set is there
-    hit &= before[..., :-1]  # before clearing
-    bad = hit.any(axis=-1)  # (G, P, C)
-    # still inside a zone at the end: the phantom set gets there eventually
-    bad |= before[..., -1] & (lo[..., -1] < np.inf) & has[:, None, None]
-    if any(agents[k].observed for k in keep):
-        hi = np.take(hi_g, cell, axis=1)
-        hi_p = np.maximum(hi[..., :-1], hi[..., 1:])
+    g_clear = np.array([gates[k].clear_s if clear_s is None else clear_s[k] for k in keep],
+                       dtype=float)
+    o_clear = g_clear if observed_clear_s is None else \
+        np.array([observed_clear_s[k] for k in keep], dtype=float)
+    # the phantom fronts at t[1:] (a row of -inf where nothing hides) and every observed track
+    # at t, with the index of its zone
+    n_t = s.shape[-1]
+    front = np.full((len(keep), max(n_t - 1, 0)), -np.inf)
+    tracks, owner = [], []
     for j, k in enumerate(keep):
         ag = agents[k]
-        if not ag.observed:
-            continue
-        live_o = before[j, ..., :-1] if observed_clear_s is None else \
-            s[..., :-1] < observed_clear_s[k]
+        if np.isfinite(ag.phantom_front_s):
+            front[j] = ag.phantom_front(t[1:])
         for entry in ag.observed:
-            o = observed_track(entry, t)
-            bad[j] |= np.any(live_o & (o[1:] >= lo_p[j]) & (o[:-1] <= hi_p[j]), axis=-1)
-    return ~bad.any(axis=0)
+            tracks.append(observed_track(entry, t))
+            owner.append(j)
+    track = np.array(tracks, dtype=float).reshape(len(tracks), n_t)
+    has = np.array([np.isfinite(agents[k].phantom_front_s) for k in keep])
+    ok = _clear(np.ascontiguousarray(s, dtype=float).reshape(-1, n_t), float(s0),
+                v0 <= 1e-3, 1.0 / GRID_M, lo_g, hi_g, g_clear, o_clear, front, has, track,
+                np.array(owner, dtype=np.int64))
+    return ok.reshape(s.shape[:2])
 
 
-def _clear_by_zone(s: np.ndarray, t: np.ndarray, cell: np.ndarray, lo_g: np.ndarray,
-                   hi_g: np.ndarray, keep: list[int], gates, agents, clear_s, observed_clear_s
-                   ) -> np.ndarray:
-    """:func:`plans_clear` zone by zone, each on the plans and steps within its reach."""
-    ok = np.ones(s.shape[:2], dtype=bool)
-    # A zone's intervals are finite only on a run of cells [k_a, k_b] (its reach): wherever a
-    # plan's cell is outside it, lo is +inf and nothing can be hit there. So each zone checks
-    # only the plans whose cell range meets its reach, over the steps [t_j, t_j+1] that touch
-    # a time when some plan's cell is in reach (decided on the cells' ranges per plan and per
-    # time: no monotonicity of the plans is assumed).
-    n_t = s.shape[-1]
-    s_f, cell_f = s.reshape(-1, n_t), cell.reshape(-1, n_t)
-    r_min, r_max = cell_f.min(axis=1), cell_f.max(axis=1)  # per plan
-    c_min, c_max = cell_f.min(axis=0), cell_f.max(axis=0)  # per time
-    reach_a, reach_b = reach_cells(tuple(gates[k] for k in keep))
-    ok_f = ok.reshape(-1)
-    for j, k in enumerate(keep):
-        times = np.flatnonzero((c_max >= reach_a[j]) & (c_min <= reach_b[j]))
-        if not len(times):
-            continue  # no plan ever in reach of this zone: all clear of it
-        rows = np.flatnonzero((r_max >= reach_a[j]) & (r_min <= reach_b[j]))
-        # steps i in [first - 1, last] (step i joins times i and i + 1), as times [i0, i1)
-        i0, i1 = max(int(times[0]) - 1, 0), min(int(times[-1]) + 1, n_t - 1) + 1
-        bad = _zone_bad(s_f[rows, i0:i1], t[i0:i1], cell_f[rows, i0:i1], lo_g[j], hi_g[j],
-                        gates[k].clear_s if clear_s is None else clear_s[k], agents[k],
-                        None if observed_clear_s is None else observed_clear_s[k],
-                        i1 == n_t)
-        if bad is not None:
-            ok_f[rows[bad]] = False
+@numba.njit(cache=True)
+def _clear(s, s0, standing, inv_grid, lo_g, hi_g, g_clear, o_clear, front, has, track, owner):
+    """:func:`plans_clear`'s loop, plan by plan (rows of ``s``, (N, T)). A position's grid
+    cell is floor(s / GRID_M) clipped to the grids, where a standing ego (``standing``) that
+    has not moved from ``s0`` looks back by the standing tolerance. A plan is not clear at
+    zone j when at some step q, before the clearing point (``s[q] < g_clear``), the phantom
+    front at t[q+1] reaches the step's overlap interval (``front >= min(lo[q], lo[q+1])``), or
+    it ends inside the zone while something hides (``s[-1] < g_clear`` and a finite lo
+    there), or, before ``o_clear``, an observed track meets the step's interval (``o[q+1] >=
+    min lo`` and ``o[q] <= max hi``)."""
+    n, n_t = s.shape
+    n_g, n_cells = lo_g.shape
+    ok = np.ones(n, dtype=np.bool_)
+    cell = np.empty(n_t, dtype=np.int64)
+    for i in range(n):
+        for q in range(n_t):
+            look = s[i, q]
+            if standing and abs(look - s0) <= 1e-9:  # it may stay where SUMO let it rest
+                look = look - _STANDING_TOL_M
+            c = np.int64(np.floor(look * inv_grid))
+            cell[q] = min(max(c, 0), n_cells - 1)
+        bad = False
+        for j in range(n_g):
+            clear_j = g_clear[j]
+            if has[j]:
+                for q in range(n_t - 1):
+                    if s[i, q] < clear_j:
+                        lo_p = min(lo_g[j, cell[q]], lo_g[j, cell[q + 1]])
+                        if front[j, q] >= lo_p:
+                            bad = True
+                            break
+                if not bad and s[i, n_t - 1] < clear_j and lo_g[j, cell[n_t - 1]] < np.inf:
+                    bad = True
+            if bad:
+                break
+            o_clear_j = o_clear[j]
+            for m in range(track.shape[0]):
+                if owner[m] != j:
+                    continue
+                for q in range(n_t - 1):
+                    if s[i, q] < o_clear_j:
+                        a, b = cell[q], cell[q + 1]
+                        if (track[m, q + 1] >= min(lo_g[j, a], lo_g[j, b])
+                                and track[m, q] <= max(hi_g[j, a], hi_g[j, b])):
+                            bad = True
+                            break
+                if bad:
+                    break
+            if bad:
+                break
+        ok[i] = not bad
     return ok
 
 
-def _zone_bad(s: np.ndarray, t: np.ndarray, cell: np.ndarray, lo_row: np.ndarray,
-              hi_row: np.ndarray, g_clear: float, ag: Agents, observed_clear: float | None,
-              at_end: bool) -> np.ndarray | None:
-    """:func:`plans_clear`'s verdict at one zone for plans ``s`` (R, W) over a window of W
-    times (the last one the plans' last time when ``at_end``): (R,) bool, True where the plan
-    is not clear (None: all clear)."""
-    lo = np.take(lo_row, cell)
-    lo_p = np.minimum(lo[..., :-1], lo[..., 1:])  # per step [t_j, t_j+1]
-    before = s < g_clear
-    bad = None
-    if np.isfinite(ag.phantom_front_s):
-        front = ag.phantom_front(t[1:])
-        hit = front >= lo_p  # in overlap reach and the phantom set is there
-        hit &= before[..., :-1]  # before clearing
-        bad = hit.any(axis=-1)
-        if at_end:
-            # still inside a zone at the end: the phantom set gets there eventually
-            bad |= before[..., -1] & (lo[..., -1] < np.inf)
-    if ag.observed:
-        hi = np.take(hi_row, cell)
-        hi_p = np.maximum(hi[..., :-1], hi[..., 1:])
-        live_o = before[..., :-1] if observed_clear is None else s[..., :-1] < observed_clear
-        if bad is None:
-            bad = np.zeros(s.shape[:-1], dtype=bool)
-        for entry in ag.observed:
-            o = observed_track(entry, t)
-            bad |= np.any(live_o & (o[1:] >= lo_p) & (o[:-1] <= hi_p), axis=-1)
-    return bad
-
-
-@cache(maxsize=512)
-def reach_cells(gates: tuple[Gate, ...]) -> tuple[np.ndarray, np.ndarray]:
-    """Per gate of :func:`stacked_grids`, the first and last grid cell with an interval (G,)
-    each; (0, -1) for a gate without any (cached per tuple of gates, like the grids)."""
-    lo_s, _ = stacked_grids(gates)
-    first, last = np.zeros(len(gates), dtype=np.int64), np.full(len(gates), -1, dtype=np.int64)
-    for j in range(len(gates)):
-        k = np.flatnonzero(np.isfinite(lo_s[j]))
-        if len(k):
-            first[j], last[j] = k[0], k[-1]
-    return first, last
+def warm_up() -> None:
+    """Load (or, the first time on a machine, compile) the compiled loop with the argument
+    types the planners pass."""
+    grid = np.array([[np.inf, 1.0, np.inf]])
+    clear = np.ones(1)
+    for standing in (False, True):
+        _clear(np.zeros((1, 2)), 0.0, standing, 1.0 / GRID_M, grid, -grid, clear, clear,
+               np.zeros((1, 1)), np.ones(1, dtype=bool), np.zeros((1, 2)),
+               np.zeros(1, dtype=np.int64))
 
 
 @cache(maxsize=512)
