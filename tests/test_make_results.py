@@ -30,7 +30,8 @@ def test_the_paper_scale_section_publishes_and_tables_its_sweep(tmp_path, monkey
                     "--jobs", "1"], cwd=ROOT, check=True, capture_output=True)
     md = tool._paper_scale(results)
     table = (figs / "paper-scale" / "table.md").read_text()
-    assert table in md and "The paper's numbers" in md and "up to 2 scenarios" in md
+    assert table in md and "The paper's numbers" in md
+    assert "2 scenarios at each" in md and "a stage of the paper's 1000" in md
     rows = read_rows(data / "paper-scale" / "runs.csv.gz")
     assert len(rows) == 4 and table_markdown(rows) == table
     assert (data / "paper-scale" / "feasibility.csv.gz").is_file()

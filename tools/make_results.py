@@ -217,12 +217,16 @@ def _paper_scale(results: Path) -> str:
     _publish(folder, DATA / "paper-scale")
     rows = _rows(folder)
     per_net = len({r["scenario_index"] for r in rows})
-    return (f"## Table 1 at the paper's scale: up to {per_net} scenarios at each committed "
+    stage = ("" if per_net >= 1000 else
+             f" (a stage of the paper's 1000: the sweep grows in whole stages, resumed across "
+             f"sittings, so every intersection has the same {per_net} scenarios; the first 100 "
+             "are the headline's runs)")
+    return (f"## Table 1 at the paper's scale: {per_net} scenarios at each committed "
             "intersection, root seed 0\n\n"
-            f"{len(rows)} runs of {PAPER_SCALE_PLANNERS.replace(',', ', ')} (the oracle and "
-            "leading-edge are in the headline above; the feasibility verdict is the oracle's "
-            "search). `sumo-bireach report docs/data/paper-scale` rebuilds this table byte for "
-            "byte.\n\n" + (FIGS / "paper-scale" / "table.md").read_text()
+            f"{len(rows)} runs of {PAPER_SCALE_PLANNERS.replace(',', ', ')}{stage}. The oracle "
+            "and leading-edge are in the headline above; the feasibility verdict is the "
+            "oracle's search. `sumo-bireach report docs/data/paper-scale` rebuilds this table "
+            "byte for byte.\n\n" + (FIGS / "paper-scale" / "table.md").read_text()
             + "\n" + _paper_numbers() + "\n")
 
 
