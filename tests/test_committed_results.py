@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from oracle_invariants import check_oracle_invariants
 
-from sumo_bireach.records import read_rows
+from sumo_bireach.records import read_rows, strip_timing
 from sumo_bireach.runner.analysis.report import table_markdown
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -63,10 +63,6 @@ def test_report_of_the_paper_scale_runs_is_its_published_table():
     assert published in (ROOT / "docs" / "results.md").read_text()
 
 
-# the columns a rerun of the same scenario may change: timings of this machine
-_TIMINGS = {"wall_time_s", "planner_mean_ms", "planner_p95_ms"}
-
-
 @pytest.mark.skipif(not (DATA / "paper-scale" / "runs.csv.gz").is_file(),
                     reason="no paper-scale sweep committed yet")
 def test_the_paper_scale_runs_are_whole_stages_that_contain_the_headline():
@@ -86,7 +82,5 @@ def test_the_paper_scale_runs_are_whole_stages_that_contain_the_headline():
             for r in read_rows(DATA / "runs.csv.gz") if r["planner"] in planners}
     assert head and set(head) <= keys
     mine = {(r["network"], int(r["scenario_index"]), r["planner"]): r for r in rows}
-    for k, r in head.items():
-        a = {c: v for c, v in r.items() if c not in _TIMINGS}
-        b = {c: v for c, v in mine[k].items() if c not in _TIMINGS}
-        assert a == b, k
+    for k, r in head.items():  # every column but this machine's timings
+        assert strip_timing([r]) == strip_timing([mine[k]]), k

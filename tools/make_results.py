@@ -117,11 +117,10 @@ def _publish(results: Path, dst: Path) -> None:
 
 
 def _gunzip_copy(src: Path, dst: Path) -> None:
+    from sumo_bireach.outputs import atomic_write_text
+
     dst.parent.mkdir(parents=True, exist_ok=True)
-    tmp = dst.with_name(dst.name + ".part")
-    with gzip.open(src, "rb") as fh, open(tmp, "wb") as out:
-        shutil.copyfileobj(fh, out)
-    tmp.replace(dst)
+    atomic_write_text(dst, gzip.decompress(src.read_bytes()).decode("utf-8"))
 
 
 def restore(results: Path, data: Path = DATA) -> list[str]:
@@ -152,6 +151,7 @@ def seed_paper_scale(results: Path) -> int:
     import csv
 
     from sumo_bireach.config import Config
+    from sumo_bireach.outputs import atomic_write_text
 
     src, dst = results / "paper", results / "paper-scale"
     if (dst / "runs.csv").exists() or not (src / "runs.csv").is_file():
@@ -167,9 +167,7 @@ def seed_paper_scale(results: Path) -> int:
     shutil.copy(src / "config.toml", dst / "config.toml")
     if (src / "feasibility.csv").is_file():
         shutil.copy(src / "feasibility.csv", dst / "feasibility.csv")
-    tmp = dst / "runs.csv.part"
-    tmp.write_text(lines[0] + "".join(kept))
-    tmp.replace(dst / "runs.csv")
+    atomic_write_text(dst / "runs.csv", lines[0] + "".join(kept))
     return len(kept)
 
 

@@ -158,17 +158,16 @@ def plans_clear(s: np.ndarray, t: np.ndarray, gates: list[Gate] | tuple[Gate, ..
     # the phantom fronts at t[1:] (a row of -inf where nothing hides) and every observed track
     # at t, with the index of its zone
     n_t = s.shape[-1]
+    has = np.array([np.isfinite(agents[k].phantom_front_s) for k in keep])
     front = np.full((len(keep), max(n_t - 1, 0)), -np.inf)
     tracks, owner = [], []
     for j, k in enumerate(keep):
-        ag = agents[k]
-        if np.isfinite(ag.phantom_front_s):
-            front[j] = ag.phantom_front(t[1:])
-        for entry in ag.observed:
+        if has[j]:
+            front[j] = agents[k].phantom_front(t[1:])
+        for entry in agents[k].observed:
             tracks.append(observed_track(entry, t))
             owner.append(j)
     track = np.array(tracks, dtype=float).reshape(len(tracks), n_t)
-    has = np.array([np.isfinite(agents[k].phantom_front_s) for k in keep])
     ok = _clear(np.ascontiguousarray(s, dtype=float).reshape(-1, n_t), float(s0),
                 v0 <= 1e-3, 1.0 / GRID_M, lo_g, hi_g, g_clear, o_clear, front, has, track,
                 np.array(owner, dtype=np.int64))
@@ -196,37 +195,35 @@ def _clear(s, s0, standing, inv_grid, lo_g, hi_g, g_clear, o_clear, front, has, 
                 look = look - _STANDING_TOL_M
             c = np.int64(np.floor(look * inv_grid))
             cell[q] = min(max(c, 0), n_cells - 1)
-        bad = False
         for j in range(n_g):
-            clear_j = g_clear[j]
-            if has[j]:
-                for q in range(n_t - 1):
-                    if s[i, q] < clear_j:
-                        lo_p = min(lo_g[j, cell[q]], lo_g[j, cell[q + 1]])
-                        if front[j, q] >= lo_p:
-                            bad = True
-                            break
-                if not bad and s[i, n_t - 1] < clear_j and lo_g[j, cell[n_t - 1]] < np.inf:
-                    bad = True
-            if bad:
+            if _conflict(s[i], cell, lo_g[j], hi_g[j], g_clear[j], o_clear[j], front[j],
+                         has[j], track, owner, j):
+                ok[i] = False
                 break
-            o_clear_j = o_clear[j]
-            for m in range(track.shape[0]):
-                if owner[m] != j:
-                    continue
-                for q in range(n_t - 1):
-                    if s[i, q] < o_clear_j:
-                        a, b = cell[q], cell[q + 1]
-                        if (track[m, q + 1] >= min(lo_g[j, a], lo_g[j, b])
-                                and track[m, q] <= max(hi_g[j, a], hi_g[j, b])):
-                            bad = True
-                            break
-                if bad:
-                    break
-            if bad:
-                break
-        ok[i] = not bad
     return ok
+
+
+@numba.njit(cache=True)
+def _conflict(s, cell, lo, hi, clear, o_clear, front, has, track, owner, j):
+    """Whether one plan (positions ``s`` in grid cells ``cell``) is not clear at zone ``j``
+    (its grid ``lo``, ``hi``; see :func:`_clear`)."""
+    n_t = s.shape[0]
+    if has:
+        for q in range(n_t - 1):
+            if s[q] < clear and front[q] >= min(lo[cell[q]], lo[cell[q + 1]]):
+                return True
+        if s[n_t - 1] < clear and lo[cell[n_t - 1]] < np.inf:
+            return True
+    for m in range(track.shape[0]):
+        if owner[m] != j:
+            continue
+        for q in range(n_t - 1):
+            if s[q] < o_clear:
+                a, b = cell[q], cell[q + 1]
+                if (track[m, q + 1] >= min(lo[a], lo[b])
+                        and track[m, q] <= max(hi[a], hi[b])):
+                    return True
+    return False
 
 
 def warm_up() -> None:
