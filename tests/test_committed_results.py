@@ -66,7 +66,7 @@ def test_report_of_the_paper_scale_runs_is_its_published_table():
 @pytest.mark.skipif(not (DATA / "paper-scale" / "runs.csv.gz").is_file(),
                     reason="no paper-scale sweep committed yet")
 def test_the_paper_scale_runs_are_whole_stages_that_contain_the_headline():
-    """The paper-scale sweep grows in stages (--scenarios 300, 550, ... resumed): every
+    """The paper-scale sweep grows in stages (--scenarios 300, 500, ... resumed): every
     intersection has every planner's runs of the same scenario indices 0..N-1, and the runs of
     the headline's scenarios are the headline's runs (same scenarios, config and planners)."""
     rows = read_rows(DATA / "paper-scale" / "runs.csv.gz")

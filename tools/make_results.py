@@ -21,7 +21,7 @@ stopped, so an interrupted regeneration continues when rerun with the same argum
   with naive, bireach-plus and the feasibility verdict (the oracle and leading-edge, which cost
   as much again, are left to the headline). A long sweep: it starts from the headline's runs
   of its planners (the same scenarios), resumes across sittings, grows in whole stages (say 300,
-  550, 800, 1000), and once it has rows it is published and tabled on every regeneration.
+  500, 700, 900, 1000), and once it has rows it is published and tabled on every regeneration.
 
 A sweep folder that RESULTS lacks is first seeded from its committed copy in docs/data/, so a
 fresh checkout runs only what is missing.
