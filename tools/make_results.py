@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import gzip
+import io
 import json
 import os
 import platform
@@ -101,11 +102,16 @@ def _core_hours(rows: list[dict[str, str]]) -> float:
 
 
 def _gz_copy(src: Path, dst: Path) -> None:
-    """A byte-reproducible gzip copy (no name, no time stamp in the header)."""
+    """A byte-reproducible gzip copy (no name, no time stamp in the header), written whole or
+    not at all."""
+    from sumo_bireach.outputs import atomic_write_bytes
+
     dst.parent.mkdir(parents=True, exist_ok=True)
-    with open(src, "rb") as fh, open(dst, "wb") as out:
-        with gzip.GzipFile(filename="", mode="wb", fileobj=out, mtime=0, compresslevel=9) as gz:
+    buf = io.BytesIO()
+    with open(src, "rb") as fh:
+        with gzip.GzipFile(filename="", mode="wb", fileobj=buf, mtime=0, compresslevel=9) as gz:
             shutil.copyfileobj(fh, gz)
+    atomic_write_bytes(dst, buf.getvalue())
 
 
 def _publish(results: Path, dst: Path) -> None:
@@ -117,10 +123,10 @@ def _publish(results: Path, dst: Path) -> None:
 
 
 def _gunzip_copy(src: Path, dst: Path) -> None:
-    from sumo_bireach.outputs import atomic_write_text
+    from sumo_bireach.outputs import atomic_write_bytes
 
     dst.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(dst, gzip.decompress(src.read_bytes()).decode("utf-8"))
+    atomic_write_bytes(dst, gzip.decompress(src.read_bytes()))
 
 
 def restore(results: Path, data: Path = DATA) -> list[str]:
