@@ -163,12 +163,10 @@ def read_rows(path: str | Path) -> list[dict[str, str]]:
     index, planner).
 
     Args:
-        path: a results folder (its runs.csv, else runs.csv.gz), or the file itself (``.csv``
-            or ``.csv.gz``).
+        path: a results folder (its runs.csv, else runs.csv.gz, else its parts
+            runs-*.csv.gz read together), or the file itself (``.csv`` or ``.csv.gz``).
 
     Raises:
         InputError: no runs.csv there, or one of another version's columns.
     """
-    from .runner.analysis.command import find_runs
-
-    return _read_rows(find_runs(Path(path)))
+    return _read_rows(Path(path))

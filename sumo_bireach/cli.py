@@ -150,7 +150,8 @@ def _add_report(sub: argparse._SubParsersAction) -> None:
     """`report`: summary, table and plots of a sweep's runs."""
     rp = sub.add_parser("report", help="summary.csv, table.md and plots from a runs.csv")
     rp.add_argument("results", type=Path, metavar="DIR",
-                    help="a sweep's output folder (runs.csv or runs.csv.gz)")
+                    help="a sweep's output folder (runs.csv, runs.csv.gz, or its parts "
+                    "runs-*.csv.gz)")
     rp.add_argument("--out", type=Path, default=None, help="where to write (default: DIR)")
     rp.add_argument("--compare", action="append", default=[], metavar="A,B",
                     help="a paired comparison of two planners (repeatable)")

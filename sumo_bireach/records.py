@@ -43,6 +43,9 @@ BASELINES = {"leading-edge": "Orzechowski et al. 2018",
              "occluded-particles": "Yu et al. 2019"}
 
 RUNS_CSV = "runs.csv"
+# A long sweep's runs published in parts, by blocks of scenario indices (``runs-0100-0199.csv.gz``,
+# tools/make_results.py): read together, they are the sweep's runs.csv.
+RUNS_PARTS = "runs-*.csv.gz"
 HEADER = ",".join(RESULT_COLUMNS) + "\n"
 
 RunKey = tuple[str, int, str]
@@ -172,12 +175,44 @@ def read_runs(path: Path, repair: bool = False) -> RunsTable:
     return table
 
 
-def read_rows(path: Path) -> list[dict[str, str]]:
-    """The rows of a runs.csv as ``{column: text}``, sorted by (network, scenario, planner)."""
+def runs_files(path: Path) -> list[Path]:
+    """The runs of a results folder: its runs.csv, else runs.csv.gz, else its parts
+    (``runs-*.csv.gz``, in name order); a file is its own runs.
+
+    Raises:
+        InputError: none of them there.
+    """
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"no runs.csv found: {path}")
-    return read_runs(path).rows()
+    if path.is_file():
+        return [path]
+    for name in (RUNS_CSV, RUNS_CSV + ".gz"):
+        if (path / name).is_file():
+            return [path / name]
+    parts = sorted(p for p in path.glob(RUNS_PARTS) if p.is_file())
+    if parts:
+        return parts
+    raise InputError(f"no runs.csv found: {path} (nor runs.csv.gz, nor parts {RUNS_PARTS})")
+
+
+def read_runs_files(paths: Iterable[Path]) -> RunsTable:
+    """The runs of several files as one table (a run in two files: the later file's line)."""
+    table = RunsTable()
+    for path in paths:
+        part = read_runs(path)
+        table.torn_bytes += part.torn_bytes
+        table.duplicates += part.duplicates
+        for key, line in part.lines.items():
+            if key in table.lines:
+                table.duplicates += 1
+                del table.lines[key]
+            table.lines[key] = line
+    return table
+
+
+def read_rows(path: Path) -> list[dict[str, str]]:
+    """The rows of a runs file, or of a results folder's runs (:func:`runs_files`), as
+    ``{column: text}``, sorted by (network, scenario, planner)."""
+    return read_runs_files(runs_files(path)).rows()
 
 
 def strip_timing(rows: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:

@@ -51,25 +51,25 @@ def test_the_oracle_invariants_hold_on_every_committed_run(folder):
         assert goals["oracle"] >= goals["naive"], (net, goals)
 
 
-@pytest.mark.skipif(not (DATA / "paper-scale" / "runs.csv.gz").is_file(),
+@pytest.mark.skipif(not (DATA / "paper-scale" / "config.toml").is_file(),
                     reason="no paper-scale sweep committed yet")
 def test_report_of_the_paper_scale_runs_is_its_published_table():
     """Table 1 at the paper's scale (tools/make_results.py --paper-scale): the committed raw
     runs rebuild its table, which docs/results.md shows."""
-    rows = read_rows(DATA / "paper-scale" / "runs.csv.gz")
+    rows = read_rows(DATA / "paper-scale")
     assert len({r["network"] for r in rows}) == 74
     published = (ROOT / "docs" / "figures" / "paper-scale" / "table.md").read_text()
     assert table_markdown(rows) == published
     assert published in (ROOT / "docs" / "results.md").read_text()
 
 
-@pytest.mark.skipif(not (DATA / "paper-scale" / "runs.csv.gz").is_file(),
+@pytest.mark.skipif(not (DATA / "paper-scale" / "config.toml").is_file(),
                     reason="no paper-scale sweep committed yet")
 def test_the_paper_scale_runs_are_whole_stages_that_contain_the_headline():
     """The paper-scale sweep grows in stages (--scenarios 300, 500, ... resumed): every
     intersection has every planner's runs of the same scenario indices 0..N-1, and the runs of
     the headline's scenarios are the headline's runs (same scenarios, config and planners)."""
-    rows = read_rows(DATA / "paper-scale" / "runs.csv.gz")
+    rows = read_rows(DATA / "paper-scale")
     planners = sorted({r["planner"] for r in rows})
     n = 1 + max(int(r["scenario_index"]) for r in rows)
     keys = {(r["network"], int(r["scenario_index"]), r["planner"]) for r in rows}
@@ -84,3 +84,10 @@ def test_the_paper_scale_runs_are_whole_stages_that_contain_the_headline():
     mine = {(r["network"], int(r["scenario_index"]), r["planner"]): r for r in rows}
     for k, r in head.items():  # every column but this machine's timings
         assert strip_timing([r]) == strip_timing([mine[k]]), k
+
+
+def test_no_committed_data_file_outgrows_the_repository_limit():
+    """A long sweep is published in parts (tools/make_results.py), so that every file of
+    docs/data stays below 5 MiB however many stages it grows by."""
+    sizes = {str(p.relative_to(DATA)): p.stat().st_size for p in DATA.rglob("*") if p.is_file()}
+    assert sizes and max(sizes.values()) < 5 * 2**20, max(sizes.items(), key=lambda kv: kv[1])

@@ -73,3 +73,26 @@ def test_a_new_machine_resumes_from_the_committed_runs(tmp_path, monkeypatch):
     kept = {tuple(r[k] for k in key): r for r in rows}
     for r in seeded:  # the seeded rows are kept as they were
         assert kept[tuple(r[k] for k in key)] == r
+
+
+def test_a_long_sweep_is_published_in_parts_that_restore_its_runs(tmp_path, monkeypatch):
+    """Runs spanning more than one block of scenario indices are published as parts; read
+    together (report, api) they are the sweep's rows, restored they are its runs.csv byte for
+    byte, and publishing again with one block leaves runs.csv.gz alone (no stale parts)."""
+    tool = load_tool("make_results")
+    results, data, new = tmp_path / "results", tmp_path / "data", tmp_path / "new"
+    _sweep(results, 3, "naive")
+    monkeypatch.setattr(tool, "PART_SCENARIOS", 2)
+    tool._publish(results, data)
+    assert sorted(p.name for p in data.glob("runs*")) == ["runs-0000-0001.csv.gz",
+                                                          "runs-0002-0003.csv.gz"]
+    part = read_rows(data / "runs-0002-0003.csv.gz")
+    assert {r["scenario_index"] for r in part} == {"2"}
+    assert read_rows(data) == read_rows(results / "runs.csv")
+    assert tool.restore(new, data) == ["paper"]
+    assert (new / "paper" / "runs.csv").read_bytes() == (results / "runs.csv").read_bytes()
+
+    monkeypatch.setattr(tool, "PART_SCENARIOS", 100)
+    tool._publish(results, data)
+    assert sorted(p.name for p in data.glob("runs*")) == ["runs.csv.gz"]
+    assert read_rows(data) == read_rows(results / "runs.csv")

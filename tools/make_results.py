@@ -27,7 +27,9 @@ A sweep folder that RESULTS lacks is first seeded from its committed copy in doc
 fresh checkout runs only what is missing.
 
 Their runs (and feasibility verdicts) are copied compressed into docs/data/ (the headline's at
-its top, so that `sumo-bireach report docs/data` rebuilds docs/figures/sweep/table.md).
+its top, so that `sumo-bireach report docs/data` rebuilds docs/figures/sweep/table.md); a sweep
+of more than 100 scenarios per intersection in parts of 100 scenario indices each
+(runs-0000-0099.csv.gz, ...), which `report`, `read_rows` and the seeding read together.
 """
 
 from __future__ import annotations
@@ -101,22 +103,59 @@ def _core_hours(rows: list[dict[str, str]]) -> float:
     return sum(float(r["wall_time_s"] or 0.0) for r in rows) / 3600.0
 
 
+def _gz_bytes(data: bytes) -> bytes:
+    """A byte-reproducible gzip of ``data`` (no name, no time stamp in the header)."""
+    buf = io.BytesIO()
+    with gzip.GzipFile(filename="", mode="wb", fileobj=buf, mtime=0, compresslevel=9) as gz:
+        gz.write(data)
+    return buf.getvalue()
+
+
 def _gz_copy(src: Path, dst: Path) -> None:
-    """A byte-reproducible gzip copy (no name, no time stamp in the header), written whole or
-    not at all."""
+    """A byte-reproducible gzip copy, written whole or not at all."""
     from sumo_bireach.outputs import atomic_write_bytes
 
     dst.parent.mkdir(parents=True, exist_ok=True)
-    buf = io.BytesIO()
-    with open(src, "rb") as fh:
-        with gzip.GzipFile(filename="", mode="wb", fileobj=buf, mtime=0, compresslevel=9) as gz:
-            shutil.copyfileobj(fh, gz)
-    atomic_write_bytes(dst, buf.getvalue())
+    atomic_write_bytes(dst, _gz_bytes(src.read_bytes()))
+
+
+# Published runs come in parts of this many scenario indices once a sweep spans more (each part
+# a few MiB, so no committed file grows past the repository's limit; a new stage of the paper's
+# scale adds parts and leaves the earlier ones byte for byte as they were).
+PART_SCENARIOS = 100
+
+
+def _publish_runs(runs: Path, dst: Path) -> list[Path]:
+    """A sweep's runs.csv into ``dst``: runs.csv.gz, or its parts ``runs-LLLL-HHHH.csv.gz``
+    (scenario indices LLLL to HHHH, rows in runs.csv's order) when it spans more than one block
+    of PART_SCENARIOS; the other form's files there are removed. Returns the files written."""
+    from sumo_bireach.outputs import atomic_write_bytes
+    from sumo_bireach.records import HEADER, RUNS_PARTS, read_runs
+
+    dst.mkdir(parents=True, exist_ok=True)
+    table = read_runs(runs)
+    blocks: dict[int, list[str]] = {}
+    for key in sorted(table.lines):
+        blocks.setdefault(key[1] // PART_SCENARIOS, []).append(table.lines[key])
+    if len(blocks) <= 1:
+        written = [dst / "runs.csv.gz"]
+        _gz_copy(runs, written[0])
+    else:
+        written = []
+        for b, lines in sorted(blocks.items()):
+            lo, hi = b * PART_SCENARIOS, (b + 1) * PART_SCENARIOS - 1
+            written.append(dst / f"runs-{lo:04d}-{hi:04d}.csv.gz")
+            atomic_write_bytes(written[-1], _gz_bytes((HEADER + "".join(lines)).encode()))
+    for stale in [dst / "runs.csv.gz", *dst.glob(RUNS_PARTS)]:
+        if stale.is_file() and stale not in written:
+            stale.unlink()
+    return written
 
 
 def _publish(results: Path, dst: Path) -> None:
-    """runs.csv, feasibility.csv (gzip) and config.toml of a sweep into docs/data."""
-    _gz_copy(results / "runs.csv", dst / "runs.csv.gz")
+    """runs.csv (see _publish_runs), feasibility.csv (gzip) and config.toml of a sweep into
+    docs/data."""
+    _publish_runs(results / "runs.csv", dst)
     if (results / "feasibility.csv").is_file():
         _gz_copy(results / "feasibility.csv", dst / "feasibility.csv.gz")
     shutil.copy(results / "config.toml", dst / "config.toml")
@@ -129,6 +168,26 @@ def _gunzip_copy(src: Path, dst: Path) -> None:
     atomic_write_bytes(dst, gzip.decompress(src.read_bytes()))
 
 
+def _restore_runs(src: Path, dst: Path) -> None:
+    """The published runs of ``src`` as ``dst``'s runs.csv, the sweep's own bytes: the one
+    runs.csv.gz decompressed, or the parts' rows together in runs.csv's order."""
+    from sumo_bireach.outputs import atomic_write_text
+    from sumo_bireach.records import read_runs_files, runs_files
+
+    files = runs_files(src)
+    if len(files) == 1:
+        _gunzip_copy(files[0], dst / "runs.csv")
+    else:
+        dst.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(dst / "runs.csv", read_runs_files(files).sorted_text())
+
+
+def _has_runs(folder: Path) -> bool:
+    from sumo_bireach.records import RUNS_PARTS
+
+    return (folder / "runs.csv.gz").is_file() or any(folder.glob(RUNS_PARTS))
+
+
 def restore(results: Path, data: Path = DATA) -> list[str]:
     """Seed every sweep folder that ``results`` lacks from its published copy in ``data`` (the
     headline's at the top, the others in sub-folders), so that a regeneration on a new machine
@@ -139,9 +198,9 @@ def restore(results: Path, data: Path = DATA) -> list[str]:
     for name in ("paper", *SIDE_SWEEPS, "paper-scale"):
         src = data if name == "paper" else data / name
         dst = results / name
-        if (dst / "runs.csv").exists() or not (src / "runs.csv.gz").is_file():
+        if (dst / "runs.csv").exists() or not _has_runs(src):
             continue
-        _gunzip_copy(src / "runs.csv.gz", dst / "runs.csv")
+        _restore_runs(src, dst)
         if (src / "feasibility.csv.gz").is_file():
             _gunzip_copy(src / "feasibility.csv.gz", dst / "feasibility.csv")
         shutil.copy(src / "config.toml", dst / "config.toml")

@@ -1,5 +1,5 @@
 """``sumo-bireach report``: summary.csv, table.md and the figures from a runs.csv (or
-runs.csv.gz), with the paired comparisons asked for."""
+runs.csv.gz, or its parts runs-*.csv.gz), with the paired comparisons asked for."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from pathlib import Path
 
 from ...errors import InputError
 from ...outputs import check_output_dir
-from ...records import RUNS_CSV, read_rows
+from ...records import RUNS_PARTS, read_runs_files, runs_files
 from .figures import REPORT_FIGURES, draw_report_figures
 from .report import (
     SUMMARY_CSV,
@@ -23,25 +23,15 @@ from .report import (
 )
 
 
-def find_runs(results: Path) -> Path:
-    """The runs file of a results folder: runs.csv, or its compressed form runs.csv.gz."""
-    results = Path(results)
-    for name in (RUNS_CSV, RUNS_CSV + ".gz"):
-        if (results / name).is_file():
-            return results / name
-    if results.is_file():
-        return results
-    raise InputError(f"no runs.csv (or runs.csv.gz) found in {results}")
-
-
-def check_out(runs_path: Path, out: Path) -> None:
-    """``out`` may take the report's files, and none of them is the runs file itself."""
+def check_out(runs_paths: Sequence[Path], out: Path) -> None:
+    """``out`` may take the report's files, and none of them is one of the runs files."""
     check_output_dir(out, "--out")
     for name in (SUMMARY_CSV, TABLE_MD, *REPORT_FIGURES):
         target = out / name
-        if target.exists() and target.samefile(runs_path):
-            raise InputError(f"--out {out}: the report's {name} would overwrite its input "
-                             f"{runs_path}; write the report elsewhere")
+        for runs_path in runs_paths:
+            if target.exists() and target.samefile(runs_path):
+                raise InputError(f"--out {out}: the report's {name} would overwrite its input "
+                                 f"{runs_path}; write the report elsewhere")
 
 
 def _pairs_arg(specs: Sequence[str], planners: set[str]) -> list[tuple[str, str]]:
@@ -61,7 +51,7 @@ def _pairs_arg(specs: Sequence[str], planners: set[str]) -> list[tuple[str, str]
 def report_command(results: Path, *, out: Path | None = None,
                    compare_pairs: Sequence[str] = (), as_json: bool = False) -> int:
     """``sumo-bireach report DIR [--out DIR] [--compare A,B] [--json]``: summary.csv, table.md
-    and PNGs from runs.csv (or runs.csv.gz).
+    and PNGs from runs.csv (or runs.csv.gz, or its parts runs-*.csv.gz).
 
     Args:
         results: a results folder, or its runs file.
@@ -70,12 +60,14 @@ def report_command(results: Path, *, out: Path | None = None,
         as_json: print the table's numbers as JSON instead of the tables.
     """
     results = Path(results)
-    runs_path = find_runs(results)
+    runs_paths = runs_files(results)
+    runs_from = runs_paths[0] if len(runs_paths) == 1 else (
+        f"{len(runs_paths)} parts {results / RUNS_PARTS}")
     out = Path(out) if out is not None else (results if results.is_dir() else results.parent)
-    check_out(runs_path, out)
-    rows = read_rows(runs_path)
+    check_out(runs_paths, out)
+    rows = read_runs_files(runs_paths).rows()
     if not rows:
-        raise InputError(f"{runs_path}: no runs")
+        raise InputError(f"{runs_from}: no runs")
     planners = {r["planner"] for r in rows}
     pairs = _pairs_arg(compare_pairs, planners)
     summary_path, table_path, table = write_reports(rows, out)
@@ -91,7 +83,7 @@ def report_command(results: Path, *, out: Path | None = None,
         print()
         print(compare_markdown(extra), end="")
     print()
-    print(f"{len(rows)} runs from {runs_path}")
+    print(f"{len(rows)} runs from {runs_from}")
     for p in (summary_path, table_path, *pngs):
         print(f"wrote {p}")
     return 0
