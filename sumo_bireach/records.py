@@ -88,6 +88,13 @@ class RunsTable:
     torn_bytes: int = 0  # size of a dropped incomplete last line
     duplicates: int = 0  # repeated keys (the last one is kept: a retry replaces an error row)
 
+    def add(self, key: RunKey, line: str) -> None:
+        """A run's line; a repeated key replaces the earlier line (a retried error row)."""
+        if key in self.lines:
+            self.duplicates += 1
+            del self.lines[key]
+        self.lines[key] = line
+
     def rows(self) -> list[dict[str, str]]:
         """The rows as ``{column: text}``, sorted by key."""
         return [_parse(self.lines[k]) for k in sorted(self.lines)]
@@ -168,10 +175,7 @@ def read_runs(path: Path, repair: bool = False) -> RunsTable:
             want = _bad_cell(col, row[col])
             if want is not None:
                 raise InputError(f"{path}:{lineno}: {col} {row[col]!r} is not {want}")
-        if key in table.lines:  # a retried error row: the later line replaces it
-            table.duplicates += 1
-            del table.lines[key]
-        table.lines[key] = line
+        table.add(key, line)
     return table
 
 
@@ -202,10 +206,7 @@ def read_runs_files(paths: Iterable[Path]) -> RunsTable:
         table.torn_bytes += part.torn_bytes
         table.duplicates += part.duplicates
         for key, line in part.lines.items():
-            if key in table.lines:
-                table.duplicates += 1
-                del table.lines[key]
-            table.lines[key] = line
+            table.add(key, line)
     return table
 
 

@@ -168,24 +168,17 @@ def _gunzip_copy(src: Path, dst: Path) -> None:
     atomic_write_bytes(dst, gzip.decompress(src.read_bytes()))
 
 
-def _restore_runs(src: Path, dst: Path) -> None:
-    """The published runs of ``src`` as ``dst``'s runs.csv, the sweep's own bytes: the one
+def _restore_runs(files: list[Path], dst: Path) -> None:
+    """Published runs ``files`` as ``dst``'s runs.csv, the sweep's own bytes: the one
     runs.csv.gz decompressed, or the parts' rows together in runs.csv's order."""
     from sumo_bireach.outputs import atomic_write_text
-    from sumo_bireach.records import read_runs_files, runs_files
+    from sumo_bireach.records import read_runs_files
 
-    files = runs_files(src)
     if len(files) == 1:
         _gunzip_copy(files[0], dst / "runs.csv")
     else:
         dst.mkdir(parents=True, exist_ok=True)
         atomic_write_text(dst / "runs.csv", read_runs_files(files).sorted_text())
-
-
-def _has_runs(folder: Path) -> bool:
-    from sumo_bireach.records import RUNS_PARTS
-
-    return (folder / "runs.csv.gz").is_file() or any(folder.glob(RUNS_PARTS))
 
 
 def restore(results: Path, data: Path = DATA) -> list[str]:
@@ -194,13 +187,20 @@ def restore(results: Path, data: Path = DATA) -> list[str]:
     resumes from the committed runs instead of running them again. The sweeps then check the
     seeded rows' provenance (config, seed, versions) as they check their own. Returns the
     folders seeded."""
+    from sumo_bireach.errors import InputError
+    from sumo_bireach.records import runs_files
+
     seeded = []
     for name in ("paper", *SIDE_SWEEPS, "paper-scale"):
         src = data if name == "paper" else data / name
         dst = results / name
-        if (dst / "runs.csv").exists() or not _has_runs(src):
+        if (dst / "runs.csv").exists():
             continue
-        _restore_runs(src, dst)
+        try:
+            files = runs_files(src)
+        except InputError:  # nothing published for this sweep
+            continue
+        _restore_runs(files, dst)
         if (src / "feasibility.csv.gz").is_file():
             _gunzip_copy(src / "feasibility.csv.gz", dst / "feasibility.csv")
         shutil.copy(src / "config.toml", dst / "config.toml")
