@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from filter_oracles import step_numpy
 
 from sumo_bireach.config import Config, Occluders, WorldConfig
 from sumo_bireach.geometry.footprint import rectangle_corners
@@ -332,3 +333,42 @@ def test_the_ego_follows_a_slow_leader_without_contact(rm_open, cfg, planner):
     assert float(res.row["min_distance_m"]) > 1.0
     behind = [st for st in res.steps if st.ego.s_m > route.exit_s + 5.0]
     assert len(behind) > 50 and max(st.ego.speed_mps for st in behind[-20:]) < 4.5  # its pace
+
+
+# --- the compiled filter against the numpy code it replaced (bit for bit) -------------------
+
+
+@pytest.mark.sumo
+def test_the_compiled_filter_equals_the_numpy_code_bit_for_bit(rm, cfg):
+    """On every step of real episodes with traffic (observed vehicles, hidden ones, zones
+    reached and not), the step with its compiled loops and the numpy code it replaced, each
+    from the same generator state and previous actions, give the same bytes everywhere."""
+    import copy
+
+    seen = {"steps": 0, "observed": 0, "pairs": 0, "diff": []}
+
+    class Twin(BireachPlanner):
+        def _plan(self, obs):
+            reach = self._reach
+            twin = copy.copy(reach)
+            twin.rng = copy.deepcopy(reach.rng)
+            cmd = super()._plan(obs)
+            want = step_numpy(twin, obs)
+            got = dict(cmd.explain)
+            got["accel"] = cmd.accel_mps2
+            seen["steps"] += 1
+            seen["observed"] += bool(obs.observed)
+            seen["pairs"] += len(want["brs_ws"]) > 0
+            for key, value in want.items():
+                x, y = np.asarray(got[key]), np.asarray(value)
+                if x.dtype != y.dtype or x.shape != y.shape or x.tobytes() != y.tobytes():
+                    seen["diff"].append((obs.t_s, key))
+            assert reach.rng.bit_generator.state == twin.rng.bit_generator.state
+            return cmd
+
+    for index in range(4):
+        res = run_episode(rm, generate_scenario(rm, 0, index, cfg), "bireach", cfg,
+                          planner_factory=Twin)
+        assert res.row["error"] == ""
+    assert seen["steps"] > 200 and seen["observed"] > 20 and seen["pairs"] > 50
+    assert seen["diff"] == []

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from filter_oracles import frs_numpy, transition_numpy
 
 from sumo_bireach.config import Clusterer
 from sumo_bireach.planners.shared.dbscan1d import dbscan_1d, dbscan_1d_sklearn
@@ -12,8 +13,10 @@ from sumo_bireach.planners.shared.particles import (
     desired_weight,
     frs_const_accel,
     resample,
+    resample_select,
     sample_actions,
     select_action,
+    select_unsorted,
 )
 
 pytestmark = pytest.mark.unit
@@ -192,3 +195,124 @@ def test_frs_broadcasts_a_scalar_acceleration_against_column_states():
     assert s.shape == v.shape == (3, 4)
     np.testing.assert_allclose(s[:, -1], 1.0 / 12.0)  # stops after 1/6 s, 1/12 m
     np.testing.assert_allclose(v[:, 1:], 0.0)
+
+
+# --- the compiled loops against the numpy code they replaced (bit for bit) -------------------
+
+
+def _same(x, y) -> bool:
+    x, y = np.asarray(x), np.asarray(y)
+    return x.dtype == y.dtype and x.shape == y.shape and x.tobytes() == y.tobytes()
+
+
+def test_compiled_frs_equals_the_numpy_formula_bit_for_bit():
+    """Broadcast shapes, scalars, a = 0 and -0, speeds outside [0, v_max], stops and the
+    speed limit within the horizon: the same bytes (so zeros keep their signs too)."""
+    rng = np.random.default_rng(7)
+    for k in range(60):
+        c, m = int(rng.integers(1, 40)), int(rng.integers(1, 250))
+        s0 = rng.uniform(-50.0, 200.0, (c, 1))
+        v0 = rng.uniform(-1.0, V_MAX + 2.0, (c, 1))
+        if k % 2:
+            a = rng.choice([0.0, -0.0, A_MIN, A_MAX, 1e-300, -1e-300], (c, 1))
+        else:
+            a = rng.uniform(A_MIN, A_MAX, (c, 1))
+        t = np.arange(m) * 0.05
+        for args in ((s0, v0, a, t[None, :], V_MAX), (1.5, 3.0, a, t[None, :], V_MAX),
+                     (s0[:, 0], v0[:, 0], a[:, 0], 0.1, V_MAX), (0.0, -0.0, -0.0, 0.0, V_MAX),
+                     (s0, v0, -6.0, np.maximum(t - 0.1, 0.0)[None, :], V_MAX)):
+            got, want = frs_const_accel(*args), frs_numpy(*args)
+            assert _same(got[0], want[0]) and _same(got[1], want[1])
+
+
+@pytest.mark.parametrize("n_prev, uniform_fraction", [(500, 0.1), (300, 0.1), (800, 0.25),
+                                                      (500, 0.0), (500, 1.0)])
+def test_transition_equals_the_numpy_arithmetic_bit_for_bit(n_prev, uniform_fraction):
+    """Same draws, same order, same values: kept, thinned and replicated previous sets, with
+    none, some or only uniform draws, and previous actions at and beyond the bounds."""
+    prev = np.random.default_rng(8).uniform(A_MIN - 1.0, A_MAX + 1.0, n_prev)
+    prev[:3] = A_MIN, A_MAX, 0.0
+    for seed in range(5):
+        got = sample_actions(np.random.default_rng(seed), prev, 500, 0.4, uniform_fraction,
+                             A_MIN, A_MAX)
+        want = transition_numpy(np.random.default_rng(seed), prev, 500, 0.4,
+                                 uniform_fraction, A_MIN, A_MAX)
+        assert _same(got, want)
+
+
+def _chain_numpy(a, w_s, w_d, eps, u, dbscan_eps, min_fraction, u_d):
+    """combined_weight, resample (its draw u), the sort and select_action: resample_select's
+    oracle."""
+    class _Draw:  # a generator whose one draw is u
+        def random(self):
+            return u
+
+    risk = 1.0 - float(w_s.min())
+    w = combined_weight(w_s, w_d, eps)
+    resampled = np.sort(a[resample(_Draw(), w, len(a))])
+    accel, labels = select_action(resampled, dbscan_eps, min_fraction, Clusterer.FAST,
+                                  risk > 0.0, u_d, A_MIN)
+    return w, resampled, labels, accel
+
+
+@pytest.mark.parametrize("case", ["no risk", "risk", "concentrated", "all zero", "nan and negative",
+                                  "no core point", "duplicates"])
+def test_resample_select_equals_the_numpy_chain_bit_for_bit(case):
+    rng = np.random.default_rng(9)
+    n = 2000
+    for _ in range(10):
+        a = rng.uniform(A_MIN, A_MAX, n)
+        w_s = np.ones(n)
+        min_fraction = 0.05
+        if case in ("risk", "nan and negative", "no core point"):
+            w_s = np.where(rng.random(n) < 0.4, rng.random(n), 1.0)
+        if case == "concentrated":
+            w_s = np.where(np.abs(a + 2.0) < 0.3, 1.0, 1e-9 * rng.random(n))
+        if case == "all zero":
+            w_s = np.zeros(n)
+        if case == "no core point":
+            min_fraction = 1.5  # more than N: every point is noise
+        if case == "duplicates":
+            a = rng.choice(rng.uniform(A_MIN, A_MAX, 40), n)
+        u_d = float(rng.uniform(-2.0, 1.0))
+        w_d = desired_weight(a, u_d, 0.5)
+        if case == "nan and negative":
+            w_d[rng.integers(0, n, 5)] = np.nan
+            w_s[rng.integers(0, n, 5)] = -0.5
+        u = float(rng.random())
+        eps = 1e-3
+        with np.errstate(invalid="ignore"):
+            want = _chain_numpy(a, w_s, w_d, eps, u, 0.2, min_fraction, u_d)
+        got = resample_select(a, w_s, w_d, eps, 1.0 - float(w_s.min()), u, 0.2, min_fraction,
+                              u_d, A_MIN)
+        assert _same(got[0], want[0]) and _same(got[1], want[1])
+        assert _same(got[2], want[2]) and got[3] == want[3]
+
+
+@pytest.mark.parametrize("kind", range(4))
+def test_select_unsorted_equals_select_action(kind):
+    """occluded-particles' selection from actions in any order (as resampling leaves them:
+    each particle's copies together) gives select_action's command and dbscan_1d's labels, on
+    spread, clustered and tied actions, a single survivor, shuffled input and settings without
+    any core point."""
+    rng = np.random.default_rng(10 + kind)
+    for _ in range(30):
+        m = int(rng.integers(20, 2000))
+        a = _random_actions(rng, kind, m)
+        if rng.random() < 0.3:
+            a = rng.choice(a[: max(1, m // 20)], m)  # ties between particles
+        w = rng.random(m) ** float(rng.choice([1.0, 8.0, 40.0]))
+        if rng.random() < 0.1:
+            w = np.zeros(m)
+            w[int(rng.integers(m))] = 1.0  # one particle drawn m times
+        actions = a[resample(rng, w, m)]
+        if rng.random() < 0.3:
+            actions = rng.permutation(actions)
+        eps = float(rng.choice([0.05, 0.2, 0.5]))
+        min_fraction = float(rng.choice([0.01, 0.05, 0.2, 1.5]))
+        any_risk = bool(rng.random() < 0.5)
+        want = select_action(actions, eps, min_fraction, Clusterer.FAST, any_risk, -0.3, A_MIN)
+        got = select_unsorted(actions, eps, min_fraction, any_risk, -0.3, A_MIN)
+        assert got[0] == want[0]
+        np.testing.assert_array_equal(got[1], want[1])
+        np.testing.assert_array_equal(want[1], dbscan_1d_sklearn(actions, eps, min_fraction * m))

@@ -68,7 +68,7 @@ from .base import Command, EgoObs, Observation, Planner
 from .shared.conflicts import candidate_zones
 from .shared.gates import Agents, Gate, gates_for_route, plans_clear
 from .shared.lane_visibility import leading_edges_within
-from .shared.particles import frs_const_accel
+from .shared.particles import frs_position_at
 from .shared.reachability import BidirectionalReachability
 
 # Added to the stop plans' positions (m) beyond their exact stepped stop: rounding only.
@@ -271,8 +271,8 @@ class BireachPlusPlanner(Planner):
         controller brakes: in steps, the continuous positions until the last, partial step,
         which SUMO integrates as dt·r/2 (r: the speed left) where the continuous stop takes
         r²/(2b); that difference comes after the stop."""
-        after, _ = frs_const_accel(s1[:, None], v1[:, None], -decel_mps2, tail[None, :],
-                                   self.config.ego.speed_max_mps)
+        after = frs_position_at(s1[:, None], v1[:, None], -decel_mps2, tail[None, :],
+                                self.config.ego.speed_max_mps)
         b = decel_mps2
         r = v1 - np.floor(v1 / (b * dt) + 1e-12) * (b * dt)
         extra = 0.5 * dt * r - r * r / (2.0 * b)  # (C,), >= 0
@@ -287,8 +287,8 @@ class BireachPlusPlanner(Planner):
         ec, pc = self.config.ego, self.config.bireach_plus
         s1, v1, held, tail = self._first_step(s0, v0, cands, dt)
         n_first = held.shape[1]
-        go, _ = frs_const_accel(s1[:, None], v1[:, None], ec.accel_max_mps2, tail[None, :],
-                                ec.speed_max_mps)
+        go = frs_position_at(s1[:, None], v1[:, None], ec.accel_max_mps2, tail[None, :],
+                             ec.speed_max_mps)
         stop = self._braking(s1, v1, tail, pc.stop_decel_mps2, dt)
         stop += _STOP_ROOM_M
         ref = None

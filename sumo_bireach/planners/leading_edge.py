@@ -12,6 +12,7 @@ or stands still outside them. The command is the admissible one closest to u_d. 
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from .base import Command, Observation, Planner
@@ -20,7 +21,13 @@ from .shared.desired import desired_for
 from .shared.explain import LazyExplain
 from .shared.gates import Agents, Gate, gates_for_route, plans_clear
 from .shared.lane_visibility import leading_edges_within
-from .shared.particles import frs_const_accel
+from .shared.particles import (
+    frs_const_accel,
+    frs_position,
+    frs_position_at,
+    frs_speed,
+    np_maximum,
+)
 
 # How far ahead (s) and how finely (s) the plans are checked against the others.
 _CHECK_HORIZON_S = 10.0
@@ -32,22 +39,44 @@ def plan_positions(s0: float, v0: float, cands: np.ndarray, t: np.ndarray, dt: f
                    stop_accel: float | None = None) -> np.ndarray:
     """Ego centre arc lengths (2, C, T) of the two plans of each candidate at times ``t``: the
     candidate for one step ``dt`` and then ``go_accel`` (plan 0; None: the candidate held), and
-    the candidate for one step and then ``stop_accel`` (default ``a_min``) to a stop (plan 1)."""
+    the candidate for one step and then ``stop_accel`` (default ``a_min``) to a stop (plan 1).
+    Each position is :func:`~sumo_bireach.planners.shared.particles.frs_const_accel`'s, in one
+    compiled pass."""
     cands = np.asarray(cands, dtype=float)
-    held, _ = frs_const_accel(s0, v0, cands[:, None], t[None, :], v_max)
-    s1, v1 = frs_const_accel(s0, v0, cands[:, None], dt, v_max)
-    tail = np.maximum(t[None, :] - dt, 0.0)
-    first_step = t <= dt  # held there, in both plans
-    out = np.empty((2, *held.shape))
-    if go_accel is None:
-        out[0] = held
-    else:
-        out[0], _ = frs_const_accel(s1, v1, np.full_like(s1, go_accel), tail, v_max)
-        np.copyto(out[0], held, where=first_step)
+    t = np.asarray(t, dtype=float)
     a_stop = a_min if stop_accel is None else stop_accel
-    out[1], _ = frs_const_accel(s1, v1, np.full_like(s1, a_stop), tail, v_max)
-    np.copyto(out[1], held, where=first_step)
+    return _plan_positions(float(s0), float(v0), cands, t, float(dt), float(a_stop),
+                           float(v_max), 0.0 if go_accel is None else float(go_accel),
+                           go_accel is not None)
+
+
+@numba.njit(cache=True)
+def _plan_positions(s0, v0, cands, t, dt, a_stop, v_max, go, has_go):
+    """plan_positions' loop: per candidate and time, the held position up to dt, then the
+    continuations from the state at dt (the arithmetic of frs_const_accel, as the numpy code
+    it replaced made it)."""
+    n_c, n_t = cands.shape[0], t.shape[0]
+    out = np.empty((2, n_c, n_t))
+    for c in range(n_c):
+        a = cands[c]
+        s1 = frs_position(s0, v0, a, dt, v_max)
+        v1 = frs_speed(v0, a, dt, v_max)
+        for j in range(n_t):
+            held = frs_position(s0, v0, a, t[j], v_max)
+            if t[j] <= dt:  # held there, in both plans
+                out[0, c, j] = held
+                out[1, c, j] = held
+                continue
+            tail = np_maximum(t[j] - dt, 0.0)
+            out[0, c, j] = frs_position(s1, v1, go, tail, v_max) if has_go else held
+            out[1, c, j] = frs_position(s1, v1, a_stop, tail, v_max)
     return out
+
+
+def warm_up() -> None:
+    """Load (or compile) the compiled loop with the argument types the planner passes."""
+    for go in (None, 1.0):
+        plan_positions(0.0, 1.0, np.zeros(2), np.arange(3.0), 0.1, -6.0, 10.0, go)
 
 
 def candidates_with(grid: np.ndarray, u_d: float) -> np.ndarray:
@@ -92,8 +121,8 @@ def held_then_brake(s0: float, v0: float, a: np.ndarray, hold_s: float, a_brake:
     a = np.asarray(a, dtype=float)[:, None]
     t = np.asarray(t, dtype=float)[None, :]
     s_hold, v_hold = frs_const_accel(s0, v0, a, hold_s, v_max)
-    s1, _ = frs_const_accel(s0, v0, a, np.minimum(t, hold_s), v_max)
-    s2, _ = frs_const_accel(s_hold, v_hold, a_brake, np.maximum(t - hold_s, 0.0), v_max)
+    s1 = frs_position_at(s0, v0, a, np.minimum(t, hold_s), v_max)
+    s2 = frs_position_at(s_hold, v_hold, a_brake, np.maximum(t - hold_s, 0.0), v_max)
     return np.where(t <= hold_s, s1, s2)
 
 

@@ -19,6 +19,7 @@ from dataclasses import dataclass, replace
 import numba
 import numpy as np
 
+from ..config import Clusterer
 from .base import Command, Observation, Planner
 from .shared.conflicts import GRID_M, candidate_zones
 from .shared.desired import desired_for
@@ -26,12 +27,12 @@ from .shared.explain import LazyExplain
 from .shared.lane_visibility import PathVisibility, path_visibility
 from .shared.overlap import OverlapTable, overlap_tables
 from .shared.particles import (
-    combined_weight,
     desired_weight,
-    frs_const_accel,
-    resample,
+    frs_position_at,
     sample_actions,
     select_action,
+    select_unsorted,
+    weigh_and_resample,
 )
 
 # Largest spacing (s) of the times at which a particle's trajectory is checked against others.
@@ -223,7 +224,7 @@ class OccludedParticlesPlanner(Planner):
         a = sample_actions(rng, self._prev_actions, n, bcfg.transition_std_mps2,
                            bcfg.uniform_fraction, a_min, a_max)
         t = rng.uniform(0.0, ocfg.horizon_s, n)
-        s_e, _ = frs_const_accel(s0, v0, a, t, v_max)  # the FRS points x_e(T)
+        s_e = frs_position_at(s0, v0, a, t, v_max)  # the FRS points x_e(T)
         m = int(np.ceil(ocfg.horizon_s / _CHECK_DT_S)) + 1
 
         # phantoms over every occluded stretch of every conflicting movement
@@ -246,8 +247,8 @@ class OccludedParticlesPlanner(Planner):
                 rows = np.flatnonzero((s_e >= e_lo) & (s0 < e_hi))
                 # time-major (M, rows), as near_table wants them
                 tau = np.linspace(0.0, 1.0, m)[:, None] * t[None, rows]
-                s_traj, _ = frs_const_accel(s0[None, rows], v0[None, rows], a[None, rows], tau,
-                                            v_max)
+                s_traj = frs_position_at(s0[None, rows], v0[None, rows], a[None, rows], tau,
+                                         v_max)
                 traj = (rows, s_traj, tau)
             if i not in near:
                 rows, s_traj, tau = traj
@@ -275,13 +276,16 @@ class OccludedParticlesPlanner(Planner):
                 w_s = np.where(hit > 0, 0.0, w_s)
 
         w_d = desired_weight(a, u_d, bcfg.sigma_u_mps2)
-        w = combined_weight(w_s, w_d, bcfg.epsilon)
-        keep = resample(rng, w, n)
-        actions = a[keep]
+        _, counts = weigh_and_resample(rng, w_s, w_d, bcfg.epsilon, n)
+        actions = a.repeat(counts)
         self._prev_actions = actions
         risk = float(1.0 - w_s.min())
-        accel, _ = select_action(actions, bcfg.dbscan_eps_mps2, bcfg.dbscan_min_fraction,
-                                 bcfg.clusterer, risk > 0.0, u_d, a_min)
+        if bcfg.clusterer is Clusterer.FAST:
+            accel, _ = select_unsorted(actions, bcfg.dbscan_eps_mps2, bcfg.dbscan_min_fraction,
+                                       risk > 0.0, u_d, a_min)
+        else:
+            accel, _ = select_action(actions, bcfg.dbscan_eps_mps2, bcfg.dbscan_min_fraction,
+                                     bcfg.clusterer, risk > 0.0, u_d, a_min)
         explain = LazyExplain(
             {"u_d": u_d, "w_s": w_s, "n_phantoms": n_phantoms, "risk": risk},
             {"frs_xy": lambda: route.path.xy(s_e),

@@ -32,10 +32,11 @@ def warm_up_compiled() -> None:
     that a process pays for them before its first simulation is timed: from numba's cache in a
     few tenths of a second, or compiled (some seconds) the first time on a machine."""
     from ..geometry import visibility
-    from . import occluded_particles
-    from .shared import dbscan1d, gates, reachability
+    from . import leading_edge, occluded_particles
+    from .shared import dbscan1d, gates, particles, reachability
 
-    for module in (visibility, reachability, dbscan1d, occluded_particles, gates):
+    for module in (visibility, reachability, particles, dbscan1d, occluded_particles, gates,
+                   leading_edge):
         module.warm_up()
 
 

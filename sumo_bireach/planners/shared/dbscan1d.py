@@ -75,7 +75,8 @@ import numpy as np
 
 from ..._arrays import ramp
 
-__all__ = ["dbscan_1d", "dbscan_1d_sklearn"]
+__all__ = ["ascending_labels", "dbscan_1d", "dbscan_1d_sklearn", "min_core_count",
+           "neighbour_ranges"]
 
 # sklearn's NearestNeighbors(algorithm="auto") uses brute force iff n_neighbors (5) >= n // 2.
 _BRUTE_MAX_N = 11
@@ -253,7 +254,7 @@ _NO_SPANS = _Spans(*(np.zeros(0, dtype=np.intp) for _ in range(4)))  # all noise
 
 
 @numba.njit(cache=True)
-def _ranges(x, eps):
+def neighbour_ranges(x, eps):
     """Per point k of ascending ``x``, its neighbours lo[k] .. hi[k] - 1: the j with
     ``(x_j - x_k)**2 <= eps**2`` in float64, sklearn's KD-tree test, made as written.
 
@@ -285,10 +286,10 @@ def _ranges(x, eps):
 
 
 @numba.njit(cache=True)
-def _ascending_labels(x, eps, min_count):
+def ascending_labels(x, eps, min_count):
     """Labels of ascending ``x`` (see :func:`_dbscan_ascending`), core points having at least
     ``min_count`` neighbours (themselves included)."""
-    lo, hi = _ranges(x, eps)
+    lo, hi = neighbour_ranges(x, eps)
     n = x.shape[0]
     labels = np.full(n, -1, np.intp)
     label = -1
@@ -311,7 +312,7 @@ def _ascending_labels(x, eps, min_count):
     return labels
 
 
-def _min_count(n: int, min_samples: float) -> int | None:
+def min_core_count(n: int, min_samples: float) -> int | None:
     """The least neighbour count of a core point; None where no point can be core."""
     if not min_samples <= n:  # a neighbourhood holds at most n points (also catches NaN)
         return None
@@ -323,10 +324,10 @@ def _min_count(n: int, min_samples: float) -> int | None:
 def _ascending_spans(x: np.ndarray, eps: float, min_samples: float) -> _Spans:
     """The neighbourhoods and clusters of ascending, finite, unweighted ``x`` with n > 11: the
     clusters' core points and spans (:class:`_Spans`; no core point: all noise)."""
-    min_count = _min_count(x.shape[0], min_samples)
+    min_count = min_core_count(x.shape[0], min_samples)
     if min_count is None:
         return _NO_SPANS
-    lo, hi = _ranges(x, eps)
+    lo, hi = neighbour_ranges(x, eps)
     core = np.flatnonzero(hi - lo >= min_count)  # positions of the core points
     if core.size == 0:
         return _NO_SPANS
@@ -347,10 +348,10 @@ def _dbscan_ascending(x: np.ndarray, eps: float, min_samples: float) -> np.ndarr
     index order); where two spans overlap, the border points there keep the left (smaller)
     label, as in sklearn, so span i + 1 starts no earlier than span i ends.
     """
-    min_count = _min_count(x.shape[0], min_samples)
+    min_count = min_core_count(x.shape[0], min_samples)
     if min_count is None:
         return np.full(x.shape[0], -1, dtype=np.intp)
-    return _ascending_labels(x, eps, min_count)
+    return ascending_labels(x, eps, min_count)
 
 
 def _dbscan_sorted(x: np.ndarray, eps: float, min_samples: float) -> np.ndarray:

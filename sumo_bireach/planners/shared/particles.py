@@ -8,19 +8,73 @@ Particles are plain numpy arrays; nothing here loops over particles in Python.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from ...config import Clusterer
-from .dbscan1d import dbscan_1d, dbscan_1d_sklearn
+from .dbscan1d import (
+    ascending_labels,
+    dbscan_1d,
+    dbscan_1d_sklearn,
+    min_core_count,
+    neighbour_ranges,
+)
 
 __all__ = [
     "combined_weight",
     "desired_weight",
     "frs_const_accel",
+    "frs_position_at",
     "resample",
+    "resample_select",
     "sample_actions",
     "select_action",
+    "select_unsorted",
+    "weigh_and_resample",
 ]
+
+
+@numba.njit(inline="always")
+def np_maximum(x, y):
+    """``np.maximum`` of two floats: the second when they compare equal (0.0 and -0.0), NaN
+    propagates."""
+    return x if (x > y or x != x) else y
+
+
+@numba.njit(inline="always")
+def np_minimum(x, y):
+    """``np.minimum`` of two floats: the second when they compare equal, NaN propagates."""
+    return x if (x < y or x != x) else y
+
+
+@numba.njit(inline="always")
+def frs_speed(v0, a, T, v_max):
+    """The speed of :func:`frs_const_accel` for one particle."""
+    v0 = np_minimum(np_maximum(v0, 0.0), v_max)
+    return np_minimum(np_maximum(a * T + v0, 0.0), v_max)
+
+
+@numba.njit(inline="always")
+def frs_position(s0, v0, a, T, v_max):
+    """The arc length of :func:`frs_const_accel` for one particle: v·T − (v − v0)²/(2a) + s0
+    with the clipped speed v, as (v − v0)·(v − v0)/a · −0.5 + v·T + s0 in that order; (v − v0)/a
+    is the time before the clip (T when never clipped) and (v − v0) = 0 whenever a = 0."""
+    v0 = np_minimum(np_maximum(v0, 0.0), v_max)
+    v = np_minimum(np_maximum(a * T + v0, 0.0), v_max)
+    dv = v - v0
+    dv = (dv * (dv / (1.0 if a == 0.0 else a))) * -0.5
+    dv += v * T
+    return dv + s0
+
+
+@numba.vectorize(["float64(float64, float64, float64, float64, float64)"], cache=True)
+def _frs_s(s0, v0, a, T, v_max):
+    return frs_position(s0, v0, a, T, v_max)
+
+
+@numba.vectorize(["float64(float64, float64, float64, float64)"], cache=True)
+def _frs_v(v0, a, T, v_max):
+    return frs_speed(v0, a, T, v_max)
 
 
 def frs_const_accel(s0: np.ndarray | float, v0: np.ndarray | float, a: np.ndarray | float,
@@ -41,21 +95,15 @@ def frs_const_accel(s0: np.ndarray | float, v0: np.ndarray | float, a: np.ndarra
     Returns:
         (s, v) at T: arc length (m) and speed (m/s), float arrays of the broadcast shape.
     """
-    v0 = np.minimum(np.maximum(np.asarray(v0, dtype=float), 0.0), v_max)
-    a = np.asarray(a, dtype=float)
-    T = np.asarray(T, dtype=float)
-    v = np.asarray(a * T + v0, dtype=float)  # full broadcast shape (an in-place += cannot grow)
-    np.maximum(v, 0.0, out=v)
-    np.minimum(v, v_max, out=v)
-    # Integral of the clipped speed: v·T − (v − v0)²/(2a); (v − v0)/a is the time before the
-    # clip (T when never clipped) and (v − v0) = 0 whenever a = 0.
-    dv = v - v0
-    tc = dv / np.where(a == 0.0, 1.0, a)
-    dv *= tc
-    dv *= -0.5
-    dv += v * T
-    dv += s0
-    return dv, v
+    return _frs_s(s0, v0, a, T, v_max), _frs_v(v0, a, T, v_max)
+
+
+def frs_position_at(s0: np.ndarray | float, v0: np.ndarray | float, a: np.ndarray | float,
+                    T: np.ndarray | float, v_max: float, out: np.ndarray | None = None,
+                    ) -> np.ndarray:
+    """The arc length of :func:`frs_const_accel` alone (its speed not computed), into ``out``
+    (of the broadcast shape) when given."""
+    return _frs_s(s0, v0, a, T, v_max, out=out)
 
 
 def sample_actions(rng: np.random.Generator, prev_actions: np.ndarray | None, n: int, std: float,
@@ -87,21 +135,29 @@ def sample_actions(rng: np.random.Generator, prev_actions: np.ndarray | None, n:
     if len(prev) != n:  # systematic thinning or replication of the previous set
         prev = prev[((np.arange(n) + rng.random()) * (len(prev) / n)).astype(np.int64)]
     out = rng.standard_normal(n)
-    out *= std
-    out += prev
     n_u = min(n, round(uniform_fraction * n))
-    if n_u:
-        pos = ((np.arange(n_u) + rng.random()) * (n / n_u)).astype(np.int64)
-        out[pos] = rng.uniform(a_min, a_max, n_u)
-    # Reflect at the bounds: a + |..| folds what fell below a_min back up, a_max − |..| what rose
-    # above a_max back down. Clipping instead would pile up atoms at the bounds, which DBSCAN
-    # would then find as clusters.
-    out -= a_min
-    np.abs(out, out=out)
-    out -= a_max - a_min
-    np.abs(out, out=out)
-    np.subtract(a_max, out, out=out)
-    return np.maximum(out, a_min, out=out)
+    offset, uniform = (rng.random(), rng.uniform(a_min, a_max, n_u)) if n_u else (0.0, out[:0])
+    return _transition(out, prev, float(std), offset, uniform, n / max(n_u, 1), float(a_min),
+                       float(a_max), float(a_max - a_min))
+
+
+@numba.njit(cache=True)
+def _transition(out, prev, std, offset, uniform, spacing, a_min, a_max, width):
+    """sample_actions' arithmetic on its draws, in place on ``out`` (the normal draws): the
+    same operations in the same order as the numpy code it replaced. The uniform draws go to
+    positions trunc((k + offset)·spacing); then each action is reflected at the bounds: a +
+    |..| folds what fell below a_min back up, a_max − |..| what rose above a_max back down.
+    Clipping instead would pile up atoms at the bounds, which DBSCAN would then find as
+    clusters."""
+    n = out.shape[0]
+    for i in range(n):
+        out[i] = out[i] * std + prev[i]
+    for k in range(uniform.shape[0]):
+        out[np.int64((k + offset) * spacing)] = uniform[k]
+    for i in range(n):
+        x = abs(abs(out[i] - a_min) - width)
+        out[i] = np_maximum(a_max - x, a_min)
+    return out
 
 
 def desired_weight(a: np.ndarray, u_d: float, sigma_u: float) -> np.ndarray:
@@ -210,3 +266,204 @@ def select_action(actions: np.ndarray, eps: float, min_fraction: float,
     means = sums / np.maximum(counts, 1)
     means[counts == 0] = np.inf
     return float(means.min()), labels
+
+
+@numba.njit(cache=True)
+def _resample_counts(w_s, w_d, eps, risk_term, u, n):
+    """weigh_and_resample's loop: :func:`combined_weight` and :func:`resample`'s copies of
+    each particle, the same operations in the same order (np.cumsum adds in index order)."""
+    m = w_s.shape[0]
+    w = np.empty(m)
+    c = np.empty(m)
+    acc = 0.0
+    negative = False
+    for i in range(m):
+        wi = (w_d[i] * eps + risk_term) * w_s[i]
+        w[i] = wi
+        acc += wi
+        c[i] = acc
+        negative |= wi < 0.0
+    total = c[m - 1]
+    if not (np.isfinite(total) and total > 0.0) or negative:
+        acc = 0.0
+        for i in range(m):
+            wi = w[i]
+            acc += wi if (np.isfinite(wi) and wi > 0.0) else 0.0
+            c[i] = acc
+        total = c[m - 1]
+        if not total > 0.0:
+            for i in range(m):
+                c[i] = i + 1.0
+            total = float(m)
+    # ceil(c_i·n/total − u) differenced, the last one exactly n (see resample)
+    scale = n / total
+    counts = np.empty(m, np.int64)
+    prev = 0
+    for i in range(m):
+        k = n if i == m - 1 else np.int64(np.ceil(c[i] * scale - u))
+        k = min(max(k, 0), n)
+        counts[i] = k - prev
+        prev = k
+    return w, counts
+
+
+def weigh_and_resample(rng: np.random.Generator, w_s: np.ndarray, w_d: np.ndarray, eps: float,
+                       n: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`combined_weight` and :func:`resample` (its one uniform draw from ``rng``) in one
+    compiled loop that gives the same numbers.
+
+    Returns:
+        (the weights w (M,), how many of the n resampled particles are copies of each (M,));
+        ``np.arange(M).repeat(counts)`` are :func:`resample`'s indices.
+    """
+    w_s = np.asarray(w_s, dtype=float)
+    if len(w_s) == 0:
+        raise ValueError("cannot resample from zero particles")
+    risk = 1.0 - float(w_s.min())
+    return _resample_counts(w_s, np.asarray(w_d, dtype=float), float(eps), (1.0 - eps) * risk,
+                            rng.random(), int(n))
+
+
+@numba.njit(cache=True)
+def _select_ascending(x, dbscan_eps, min_count, fallback):
+    """resample_select's last loop: :func:`select_action` on ascending ``x`` with the fast
+    clusterer (labels of :func:`ascending_labels`; cluster sums in index order, as
+    ``np.bincount``'s); ``fallback`` without any cluster."""
+    n = x.shape[0]
+    if min_count < 0:
+        return np.full(n, -1, np.intp), fallback
+    labels = ascending_labels(x, dbscan_eps, min_count)
+    return labels, _lowest_mean(x, labels, labels.max() + 1, fallback)
+
+
+@numba.njit(cache=True)
+def _lowest_mean(x, labels, n_lab, fallback):
+    """select_action's command: the lowest mean over the clusters 0 .. n_lab - 1 of ``x``,
+    each summed in index order (as ``np.bincount``); ``fallback`` without any cluster."""
+    if n_lab <= 0:
+        return fallback
+    sums = np.zeros(n_lab)
+    members = np.zeros(n_lab, np.int64)
+    for i in range(x.shape[0]):
+        lab = labels[i]
+        if lab >= 0:
+            sums[lab] += x[i]
+            members[lab] += 1
+    best = np.inf
+    for lab in range(n_lab):
+        if members[lab] > 0:
+            best = min(best, sums[lab] / members[lab])
+    return best
+
+
+@numba.njit(cache=True)
+def _select_sorted(xs, order, dbscan_eps, min_count, fallback):
+    """select_unsorted's loop: DBSCAN of ``x`` (``xs = x[order]`` ascending) as
+    :func:`dbscan_1d` labels it (its sorted path: the clusters of the sorted copy numbered by
+    the smallest index of a core point, a border point between two clusters in the smaller of
+    their labels), then the lowest cluster mean, each cluster summed in index order (as
+    ``np.bincount``)."""
+    n = xs.shape[0]
+    labels = np.full(n, -1, np.intp)
+    if min_count < 0:
+        return labels, fallback
+    lo, hi = neighbour_ranges(xs, dbscan_eps)
+    # clusters left to right: consecutive core points c < c' are in one cluster iff hi[c] > c';
+    # sklearn numbers them by the smallest index of a core point
+    c_first = np.empty(n, np.int64)  # per cluster, its first core position
+    c_stop = np.empty(n, np.int64)  # one past its last core point's last neighbour
+    c_index = np.empty(n, np.int64)  # the smallest index of a core point in it
+    n_cl = 0
+    prev = -1
+    for c in range(n):
+        if hi[c] - lo[c] < min_count:
+            continue
+        if prev < 0 or hi[prev] <= c:
+            c_first[n_cl] = c
+            c_index[n_cl] = order[c]
+            n_cl += 1
+        else:
+            c_index[n_cl - 1] = min(c_index[n_cl - 1], order[c])
+        c_stop[n_cl - 1] = hi[c]
+        prev = c
+    if n_cl == 0:
+        return labels, fallback
+    number = np.empty(n_cl, np.intp)
+    number[np.argsort(c_index[:n_cl])] = np.arange(n_cl)
+    end = 0
+    prev_label = -1
+    for k in range(n_cl):
+        label = number[k]
+        lo_first = lo[c_first[k]]
+        for q in range(lo_first, end):  # border points of this cluster and the previous one
+            labels[order[q]] = min(prev_label, label)
+        for q in range(max(lo_first, end), c_stop[k]):
+            labels[order[q]] = label
+        end, prev_label = c_stop[k], label
+    x = np.empty(n)
+    for q in range(n):
+        x[order[q]] = xs[q]
+    return labels, _lowest_mean(x, labels, n_cl, fallback)
+
+
+def select_unsorted(x: np.ndarray, eps: float, min_fraction: float, any_risk: bool,
+                    u_d: float, a_min: float) -> tuple[float, np.ndarray]:
+    """:func:`select_action` with the fast clusterer, for actions in any order (as
+    occluded-particles' resampling leaves them): numpy's sort, then one compiled pass that
+    gives the same command and labels.
+
+    Returns:
+        (command in m/s², DBSCAN labels (N,) with -1 for noise).
+    """
+    x = np.asarray(x, dtype=float)
+    n = len(x)
+    if n <= 11 or not np.isfinite(x).all():  # dbscan_1d's other routes
+        return select_action(x, eps, min_fraction, Clusterer.FAST, any_risk, u_d, a_min)
+    order = np.argsort(x)
+    min_count = min_core_count(n, min_fraction * n)
+    labels, accel = _select_sorted(x[order], order, float(eps),
+                                   -1 if min_count is None else min_count,
+                                   float(a_min) if any_risk else float(u_d))
+    return float(accel), labels
+
+
+def resample_select(a: np.ndarray, w_s: np.ndarray, w_d: np.ndarray, eps: float, risk: float,
+                    u: float, dbscan_eps: float, min_fraction: float, u_d: float,
+                    a_min: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """:func:`combined_weight`, :func:`resample` with the uniform draw ``u``, the sort of the
+    resampled actions and :func:`select_action` with the fast clusterer, in two compiled
+    loops around numpy's sort, giving the same numbers (the tests keep the numpy functions as
+    their oracle).
+
+    Args:
+        a: the sampled actions (m/s²), (N,); w_s, w_d: their weights (eqs. 10, 11).
+        eps: ε of eq. 12; risk: 1 − min w_s.
+        u: the resampling's uniform draw in [0, 1).
+        dbscan_eps, min_fraction: DBSCAN's radius (m/s²) and min_samples as a share of N.
+        u_d, a_min: the desired action and the hardest braking (m/s²).
+
+    Returns:
+        (weights w (N,), resampled actions ascending (N,), their DBSCAN labels, command).
+    """
+    a = np.asarray(a, dtype=float)
+    n = len(a)
+    if n == 0:
+        raise ValueError("cannot resample from zero particles")
+    w, counts = _resample_counts(np.asarray(w_s, dtype=float), np.asarray(w_d, dtype=float),
+                                 float(eps), (1.0 - eps) * risk, float(u), n)
+    resampled = np.sort(a.repeat(counts))
+    min_count = min_core_count(n, min_fraction * n)
+    labels, accel = _select_ascending(resampled, float(dbscan_eps),
+                                      -1 if min_count is None else min_count,
+                                      float(a_min) if risk > 0.0 else float(u_d))
+    return w, resampled, labels, float(accel)
+
+
+def warm_up() -> None:
+    """Load (or compile) the compiled loops with the argument types the filters pass."""
+    sample_actions(np.random.default_rng(0), np.zeros(24), 24, 0.1, 0.25, -1.0, 1.0)
+    x = np.linspace(-1.0, 1.0, 24)
+    select_unsorted(x[::-1].copy(), 0.1, 0.05, False, 0.0, -1.0)
+    for risk in (0.0, 0.5):
+        resample_select(x, np.full(24, 1.0 - risk), np.ones(24), 0.001, risk, 0.5, 0.1, 0.05,
+                        0.0, -1.0)

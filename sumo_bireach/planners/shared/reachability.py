@@ -29,7 +29,7 @@ import numba
 import numpy as np
 
 from ...caches import cache
-from ...config import BireachConfig, Config, ObservedRule, Risk
+from ...config import BireachConfig, Clusterer, Config, ObservedRule, Risk
 from ...geometry.visibility import Visibility
 from ...network import Movement, RoadMap
 from ..base import Command, Observation
@@ -38,8 +38,9 @@ from .desired import desired_for
 from .particles import (
     combined_weight,
     desired_weight,
-    frs_const_accel,
+    frs_position,
     resample,
+    resample_select,
     sample_actions,
     select_action,
 )
@@ -139,30 +140,30 @@ class ReachGeometry:
     def observed_cells(self, observed, inflate_m: float) -> np.ndarray:
         """Per cell: whether its midpoint lies on an observed vehicle's footprint inflated by
         ``inflate_m`` on every side (sentinels never)."""
-        on = np.zeros(len(self.cell_xy), dtype=bool)
-        for veh in observed:
-            rel = self.cell_xy - (veh.x_m, veh.y_m)
-            c, s = np.cos(veh.heading_rad), np.sin(veh.heading_rad)
-            along = np.abs(rel[:, 0] * c + rel[:, 1] * s)
-            across = np.abs(rel[:, 1] * c - rel[:, 0] * s)
-            on |= (along <= 0.5 * veh.length_m + inflate_m) & (
-                across <= 0.5 * veh.width_m + inflate_m)
-        on &= self.not_sentinel
-        return on
+        boxes = np.array([(veh.x_m, veh.y_m, np.cos(veh.heading_rad), np.sin(veh.heading_rad),
+                           0.5 * veh.length_m + inflate_m, 0.5 * veh.width_m + inflate_m)
+                          for veh in observed], dtype=float).reshape(-1, 6)
+        return _on_boxes(self.cell_xy, boxes, self.not_sentinel)
 
-    def initial_on(self, on_cells: np.ndarray, jj: np.ndarray, xa: np.ndarray) -> np.ndarray:
-        """Per pair: whether the initial point xa (cell coordinates of zone jj) lies in a cell
-        flagged in ``on_cells`` (below the window: off the map, never)."""
-        xa_cl = np.maximum(xa, self.floor_x[jj])
-        return on_cells[xa_cl.astype(np.int64)] & (xa >= xa_cl)
+    def zone_weights(self, cells: tuple[np.ndarray, np.ndarray], on_cells: np.ndarray | None,
+                     n: int, cand: np.ndarray, cc: np.ndarray, jj: np.ndarray,
+                     x_match: np.ndarray, reach_x: np.ndarray, initial_only: bool,
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """w_s of n particles from their (particle, zone) pairs (:meth:`pairs`), in one compiled
+        pass: each hypothesis starts ``reach_x`` cells upstream of its matching point, its
+        visible fraction (of [x0, x_match]; the indicator at x0 where that stretch is empty, or
+        everywhere with ``initial_only``), 0 where it starts on a cell flagged in ``on_cells``
+        (an observed vehicle, :meth:`observed_cells`; None: no such cell; below the window,
+        off the map, never), and a particle's w_s is the product over its pairs, in order (1
+        without any).
 
-    def visible_fraction(self, cells: tuple[np.ndarray, np.ndarray], jj: np.ndarray,
-                         xa: np.ndarray, xb: np.ndarray, initial_only: bool) -> np.ndarray:
-        """Per pair: the visible fraction of [xa, xb] (cell coordinates on zone jj's movement,
-        xa <= xb, xb inside the window); the indicator at xa where the stretch is empty, or
-        everywhere with ``initial_only``."""
+        Returns:
+            (w_s (n,), the initial points x0 and the visible fractions f per pair).
+        """
         visible, cum = cells
-        return _visible_fraction(visible, cum, self.floor_x, jj, xa, xb, initial_only)
+        has_on = on_cells is not None
+        return _zone_weights(visible, cum, self.floor_x, on_cells if has_on else visible,
+                             has_on, n, cand, cc, jj, x_match, reach_x, initial_only)
 
 
 @numba.njit(cache=True)
@@ -195,7 +196,7 @@ def _pairs(s, inv_grid, n_grid, any2, member2, match_x, dmatch_x):
 
 @numba.njit(cache=True)
 def _visible_fraction(visible, cum, floor_x, jj, xa, xb, initial_only):
-    """ReachGeometry.visible_fraction's loop: per pair, the prefix counts at both ends (the
+    """The visible fraction of each pair's stretch [xa, xb]: the prefix counts at both ends (the
     partial cells by their fractions), over the length; the indicator at xa if empty."""
     out = np.empty(xa.shape[0])
     for p in range(xa.shape[0]):
@@ -220,6 +221,93 @@ def _visible_fraction(visible, cum, floor_x, jj, xa, xb, initial_only):
     return out
 
 
+@numba.njit(cache=True)
+def _on_boxes(cell_xy, boxes, not_sentinel):
+    """ReachGeometry.observed_cells' loop: per cell, whether its midpoint is within the half
+    length and half width (columns 4, 5) of a box centred at columns 0, 1 with heading cosine
+    and sine in columns 2, 3 (the numpy code's operations, in its order)."""
+    n = cell_xy.shape[0]
+    on = np.zeros(n, dtype=np.bool_)
+    for b in range(boxes.shape[0]):
+        x, y, c, s, half_l, half_w = boxes[b]
+        for i in range(n):
+            rx = cell_xy[i, 0] - x
+            ry = cell_xy[i, 1] - y
+            if abs(rx * c + ry * s) <= half_l and abs(ry * c - rx * s) <= half_w:
+                on[i] = True
+    for i in range(n):
+        on[i] = on[i] and not_sentinel[i]
+    return on
+
+
+@numba.njit(cache=True)
+def _zone_weights(visible, cum, floor_x, on_cells, has_on, n, cand, cc, jj, x_match, reach_x,
+                  initial_only):
+    """ReachGeometry.zone_weights' loop: x0 = x_match - reach_x of the pair's particle, the
+    visible fraction (:func:`_visible_fraction`), the observed rule (the cell of the clipped
+    initial point, if the point is not below its window) and the product per particle, as
+    ``np.multiply.reduceat``."""
+    n_pair = jj.shape[0]
+    x0 = np.empty(n_pair)
+    for p in range(n_pair):
+        x0[p] = x_match[p] - reach_x[cand[cc[p]]]
+    f = _visible_fraction(visible, cum, floor_x, jj, x0, x_match, initial_only)
+    w_s = np.ones(n)
+    prev = -1
+    for p in range(n_pair):
+        if has_on:
+            a = x0[p]
+            a_cl = max(a, floor_x[jj[p]])
+            if on_cells[np.int64(a_cl)] and a >= a_cl:
+                f[p] = 0.0
+        i = cand[cc[p]]
+        if cc[p] != prev:
+            w_s[i] = f[p]
+            prev = cc[p]
+        else:
+            w_s[i] *= f[p]
+    return w_s, x0, f
+
+
+@numba.njit(cache=True)
+def _particle_states(r, a, s_c, v_c, init_pos, init_speed, horizon, vo_min, vo_max, inv_ds,
+                     v_max):
+    """particle_states' loop: the same operations, in the same order, as the numpy code it
+    replaced (the initial-state box, then :func:`frs_const_accel`)."""
+    n = r.shape[1]
+    s_T = np.empty(n)
+    reach_x = np.empty(n)
+    pos2, pos0 = 2.0 * init_pos, s_c - init_pos
+    spd2, spd0 = 2.0 * init_speed, v_c - init_speed
+    vo_span = vo_max - vo_min
+    for i in range(n):
+        s0 = r[0, i] * pos2 + pos0
+        v0 = r[1, i] * spd2 + spd0
+        v_o = r[2, i] * vo_span + vo_min
+        T = r[3, i] * horizon
+        r[0, i], r[1, i], r[2, i], r[3, i] = s0, v0, v_o, T
+        reach_x[i] = (v_o * T) * inv_ds
+        s_T[i] = frs_position(s0, v0, a[i], T, v_max)
+    return s_T, reach_x
+
+
+def particle_states(r: np.ndarray, a: np.ndarray, s_m: float, speed_mps: float,
+                    bc: BireachConfig, v_max: float, inv_ds: float,
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """SPEC §6.1-2 for one step's uniform draws ``r`` (4, n): rows become, in place, the
+    initial arc length (m, a box of ±``init_pos_m`` around ``s_m``), speed (±``init_speed_mps``
+    around ``speed_mps``), the hypothetical other's speed v_o and the time T; with the actions
+    ``a``, the ego's arc length at T (FRS_e, :func:`frs_const_accel`) and v_o·T in visibility
+    cells (``inv_ds`` = 1 / cell length).
+
+    Returns:
+        (s_T, reach_x), each (n,).
+    """
+    return _particle_states(r, a, float(s_m), float(speed_mps), bc.init_pos_m,
+                            bc.init_speed_mps, bc.horizon_s, bc.other_speed_min_mps,
+                            bc.other_speed_max_mps, inv_ds, v_max)
+
+
 def warm_up() -> None:
     """Load (or compile) the compiled loops with the argument types the filter passes."""
     frozen = np.zeros(2), np.zeros((2, 1), dtype=bool), np.zeros(2, dtype=bool)
@@ -230,6 +318,14 @@ def warm_up() -> None:
     vis = np.zeros(2, dtype=bool)
     for initial_only in (False, True):
         _visible_fraction(vis, np.zeros(2), table, jj, xm, xm, initial_only)
+        for has_on in (False, True):
+            _zone_weights(vis, np.zeros(2), table, vis, has_on, 1, jj, jj, jj, xm, np.zeros(1),
+                          initial_only)
+    _particle_states(np.zeros((4, 1)), np.zeros(1), 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.0, 1.0,
+                     1.0)
+    cell_xy = np.zeros((2, 2))
+    cell_xy.flags.writeable = False
+    _on_boxes(cell_xy, np.zeros((1, 6)), any2)
 
 
 @cache(maxsize=256)
@@ -333,57 +429,44 @@ class BidirectionalReachability:
         # 1. sample: initial state box, other's speed, T, actions from the transition
         geo = self.geometry
         r = rng.random((4, n))
-        s0 = r[0]
-        s0 *= 2.0 * bc.init_pos_m
-        s0 += ego.s_m - bc.init_pos_m
-        v0 = r[1]
-        v0 *= 2.0 * bc.init_speed_mps
-        v0 += ego.speed_mps - bc.init_speed_mps
-        T = r[3]
-        T *= bc.horizon_s
-        v_o = r[2]
-        v_o *= bc.other_speed_max_mps - bc.other_speed_min_mps
-        v_o += bc.other_speed_min_mps
-        reach_x = v_o * T  # v_o·T in visibility cells: how far upstream the hypothesis starts
-        reach_x *= 1.0 / geo.ds
         a = sample_actions(rng, self.prev_actions, n, bc.transition_std_mps2,
                            bc.uniform_fraction, a_min, a_max)
 
-        # 2. FRS_e
-        s_T, _ = frs_const_accel(s0, v0, a, T, ec.speed_max_mps)
+        # 2. FRS_e; r becomes s0, v0, v_o and T in place
+        s_T, reach_x = particle_states(r, a, ego.s_m, ego.speed_mps, bc, ec.speed_max_mps,
+                                       1.0 / geo.ds)
+        T, v_o = r[3], r[2]
 
         # 3-4. BRS_o in every conflict zone the particle reaches at T; w_s (eq. 10) is the
         # product over those zones of the visible time fraction of the backward trajectory
-        w_s = np.ones(n)
         cand, cc, jj, x_match = geo.pairs(s_T)
         if len(cand):
-            x0 = x_match - reach_x[cand][cc]
-            f = geo.visible_fraction(geo.cells(obs.visibility), jj, x0, x_match,
-                                     bc.risk is Risk.INITIAL_STATE)
-            if obs.observed and bc.observed is ObservedRule.ARE_VEHICLES:
-                # a hypothesis that starts on an observed vehicle is that vehicle
-                f[geo.initial_on(geo.observed_cells(obs.observed, bc.observed_inflate_m), jj,
-                                 x0)] = 0.0
-            new = np.empty(len(cc), dtype=bool)
-            new[0] = True
-            np.not_equal(cc[1:], cc[:-1], out=new[1:])
-            w_s[cand] = np.multiply.reduceat(f, new.nonzero()[0])
+            on = (geo.observed_cells(obs.observed, bc.observed_inflate_m)
+                  if obs.observed and bc.observed is ObservedRule.ARE_VEHICLES else None)
+            w_s, x0, f = geo.zone_weights(geo.cells(obs.visibility), on, n, cand, cc, jj,
+                                          x_match, reach_x, bc.risk is Risk.INITIAL_STATE)
             brs = (jj, cand[cc], x0, f)
         else:
+            w_s = np.ones(n)
             e = np.zeros(0, dtype=np.int64)
             brs = (e, e, np.zeros(0), np.zeros(0))
         risk = 1.0 - float(w_s.min())
 
-        # 5-6. weights (eqs. 11, 12), resampling; sorted, so that DBSCAN sorts nothing (the
-        # resampled set is exchangeable)
+        # 5-7. weights (eqs. 11, 12), resampling (sorted, so that DBSCAN sorts nothing: the
+        # resampled set is exchangeable) and selection
         w_d = desired_weight(a, u_d, bc.sigma_u_mps2)
-        w = combined_weight(w_s, w_d, bc.epsilon)
-        resampled = np.sort(a[resample(rng, w, n)])
+        if bc.clusterer is Clusterer.FAST:
+            w, resampled, labels, accel = resample_select(
+                a, w_s, w_d, bc.epsilon, risk, rng.random(), bc.dbscan_eps_mps2,
+                bc.dbscan_min_fraction, u_d, a_min)
+        else:  # scikit-learn's DBSCAN: the numpy path, step by step
+            w = combined_weight(w_s, w_d, bc.epsilon)
+            resampled = np.sort(a[resample(rng, w, n)])
+            accel, labels = select_action(resampled, bc.dbscan_eps_mps2,
+                                          bc.dbscan_min_fraction, bc.clusterer, risk > 0.0,
+                                          u_d, a_min)
         self.prev_actions = resampled
 
-        # 7. selection
-        accel, labels = select_action(resampled, bc.dbscan_eps_mps2, bc.dbscan_min_fraction,
-                                      bc.clusterer, risk > 0.0, u_d, a_min)
         explain = BireachExplain(obs.route, geo, brs, {
             "frs_s": s_T, "frs_T": T, "v_o": v_o, "actions": a, "w_s": w_s, "w_d": w_d,
             "weights": w, "resampled": resampled, "labels": labels, "risk": risk, "u_d": u_d})
