@@ -292,9 +292,9 @@ def test_resample_select_equals_the_numpy_chain_bit_for_bit(case):
 @pytest.mark.parametrize("kind", range(4))
 def test_select_unsorted_equals_select_action(kind):
     """occluded-particles' selection from actions in any order (as resampling leaves them:
-    each particle's copies together) gives select_action's command and dbscan_1d's labels, on
-    spread, clustered and tied actions, a single survivor, shuffled input and settings without
-    any core point."""
+    each particle's copies together) gives select_action's command and dbscan_1d's labels
+    (which test_dbscan1d holds to scikit-learn's), on spread, clustered and tied actions, a
+    single survivor, shuffled input and settings without any core point."""
     rng = np.random.default_rng(10 + kind)
     for _ in range(30):
         m = int(rng.integers(20, 2000))
@@ -315,4 +315,3 @@ def test_select_unsorted_equals_select_action(kind):
         got = select_unsorted(actions, eps, min_fraction, any_risk, -0.3, A_MIN)
         assert got[0] == want[0]
         np.testing.assert_array_equal(got[1], want[1])
-        np.testing.assert_array_equal(want[1], dbscan_1d_sklearn(actions, eps, min_fraction * m))
