@@ -1,19 +1,40 @@
 """The numpy code that the particle filters' compiled loops replaced, kept as their bit-for-bit
-oracles: the closed-form FRS, the action transition and bireach's whole step."""
+oracles: the closed-form FRS, the action transition, the selection's cluster means and
+bireach's whole step."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from sumo_bireach.config import ObservedRule, Risk
+from sumo_bireach.config import Clusterer, ObservedRule, Risk
+from sumo_bireach.planners.shared.dbscan1d import dbscan_1d, dbscan_1d_sklearn
 from sumo_bireach.planners.shared.desired import desired_for
 from sumo_bireach.planners.shared.particles import (
     combined_weight,
     desired_weight,
     resample,
-    select_action,
 )
 from sumo_bireach.planners.shared.reachability import _visible_fraction
+
+
+def select_numpy(actions, eps, min_fraction, clusterer, any_risk, u_d, a_min):
+    """select_action with its cluster means from np.bincount (the code the compiled lowest
+    mean replaced)."""
+    x = np.asarray(actions, dtype=float)
+    min_samples = min_fraction * len(x)
+    if Clusterer(clusterer) is Clusterer.SKLEARN:
+        labels = np.asarray(dbscan_1d_sklearn(x, eps, min_samples))
+    else:
+        labels = dbscan_1d(x, eps, min_samples)
+    member = labels >= 0
+    if not member.any():
+        return (float(a_min) if any_risk else float(u_d)), labels
+    lab = labels[member]
+    sums = np.bincount(lab, weights=x[member])
+    counts = np.bincount(lab)
+    means = sums / np.maximum(counts, 1)
+    means[counts == 0] = np.inf
+    return float(means.min()), labels
 
 
 def frs_numpy(s0, v0, a, T, v_max):
@@ -105,7 +126,7 @@ def step_numpy(reach, obs):
     w = combined_weight(w_s, desired_weight(a, u_d, bc.sigma_u_mps2), bc.epsilon)
     resampled = np.sort(a[resample(rng, w, n)])
     reach.prev_actions = resampled
-    accel, labels = select_action(resampled, bc.dbscan_eps_mps2, bc.dbscan_min_fraction,
-                                  bc.clusterer, risk > 0.0, u_d, ec.accel_min_mps2)
+    accel, labels = select_numpy(resampled, bc.dbscan_eps_mps2, bc.dbscan_min_fraction,
+                                 bc.clusterer, risk > 0.0, u_d, ec.accel_min_mps2)
     return {"accel": accel, "risk": risk, "frs_s": s_T, "frs_T": T, "v_o": v_o, "actions": a,
             "w_s": w_s, "weights": w, "resampled": resampled, "labels": labels, "brs_ws": f}

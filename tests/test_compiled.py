@@ -18,15 +18,18 @@ PKG = Path(sumo_bireach.__file__).parent
 
 # every module with compiled loops, and the loops the package calls from Python
 COMPILED = {
-    "sumo_bireach.geometry.visibility": ("_star",),  # (_np_min is compiled into it)
+    "sumo_bireach.geometry.visibility": ("_star", "_visible"),  # (_np_min is compiled into it)
     "sumo_bireach.planners.shared.reachability": ("_pairs", "_visible_fraction",
                                                   "_zone_weights", "_particle_states",
                                                   "_on_boxes"),
     "sumo_bireach.planners.shared.particles": ("_transition", "_resample_counts",
-                                                "_select_ascending", "_select_sorted"),
-    "sumo_bireach.planners.shared.dbscan1d": ("neighbour_ranges", "ascending_labels"),
-    "sumo_bireach.planners.occluded_particles": ("_near", "_count"),
+                                                "_select_ascending", "_lowest_mean"),
+    # (neighbour_ranges is compiled into both)
+    "sumo_bireach.planners.shared.dbscan1d": ("ascending_labels", "sorted_labels"),
+    "sumo_bireach.planners.occluded_particles": ("_near", "_count", "_hidden_stretches",
+                                                  "_place", "_trajectories"),
     "sumo_bireach.planners.shared.gates": ("_clear",),
+    "sumo_bireach.planners.shared.lane_visibility": ("_window_edges",),
     "sumo_bireach.planners.leading_edge": ("_plan_positions",),
 }
 

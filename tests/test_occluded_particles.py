@@ -148,7 +148,7 @@ def test_count_overlaps_matches_a_direct_count(rm, cfg):
     s_e = rng.uniform(70.0, 125.0, n)[:, None] + 3.0 * tau
     s_o = rng.uniform(80.0, 112.0, k)
     v_o = rng.uniform(4.0, 12.0, k)
-    near = near_table(tab, s_e.T, tau.T)  # time-major
+    near = near_table(tab, s_e, tau)  # a row per particle
     assert 0 < len(near.inside) < n
     got = count_overlaps(near, s_o, v_o)
     np.testing.assert_array_equal(got, _direct_counts(tab, s_e, tau, s_o, v_o))
@@ -170,7 +170,7 @@ def test_count_overlaps_band_prefilter_is_exact(rm, seed):
     tau = rng.uniform(0.0, 2.0, n)[:, None] * np.linspace(0.0, 1.0, m)[None, :]
     s_e = rng.uniform(e_lo - 20.0, e_hi + 5.0, n)[:, None] + rng.uniform(0.0, 12.0, n)[:, None] \
         * tau
-    near = near_table(tab, s_e.T, tau.T)
+    near = near_table(tab, s_e, tau)
     has = tab.lo <= tab.hi
     o_lo, o_hi = float(tab.lo[has].min()), float(tab.hi[has].max())
     k = int(rng.integers(1, 300))
@@ -314,11 +314,16 @@ def test_lookup_and_near_table_match_the_plain_formulation(rm, seed):
         m, p = 16, 300
         tau = np.linspace(0.0, 1.0, m)[:, None] * rng.uniform(0.0, 1.5, p)[None, :]
         s_e = rng.uniform(e_lo - 15.0, e_hi + 2.0, p)[None, :] + rng.uniform(0, 12, p) * tau
-        near = near_table(tab, s_e, tau)
+        near = near_table(tab, s_e.T, tau.T)  # a row per particle
         cand = np.flatnonzero((s_e[-1] >= e_lo) & (s_e[0] < e_hi))
         r_lo, r_hi = tab.lookup(s_e[:, cand])
-        reach = np.any(r_lo <= r_hi, axis=0)
+        in_reach = r_lo <= r_hi
+        reach = np.any(in_reach, axis=0)
         np.testing.assert_array_equal(near.inside, cand[reach])
-        assert near.lo.tobytes() == r_lo[:, reach].tobytes()
-        assert near.hi.tobytes() == r_hi[:, reach].tobytes()
-        assert near.tau.tobytes() == tau[:, cand[reach]].tobytes()
+        assert near.lo.tobytes() == np.ascontiguousarray(r_lo[:, reach].T).tobytes()
+        assert near.hi.tobytes() == np.ascontiguousarray(r_hi[:, reach].T).tobytes()
+        assert near.tau.tobytes() == np.ascontiguousarray(tau[:, cand[reach]].T).tobytes()
+        # each particle's first and last sample with an interval
+        rows = in_reach[:, reach]
+        np.testing.assert_array_equal(near.first, np.argmax(rows, axis=0))
+        np.testing.assert_array_equal(near.last, m - 1 - np.argmax(rows[::-1], axis=0))

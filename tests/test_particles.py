@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from filter_oracles import frs_numpy, transition_numpy
+from filter_oracles import frs_numpy, select_numpy, transition_numpy
 
 from sumo_bireach.config import Clusterer
 from sumo_bireach.planners.shared.dbscan1d import dbscan_1d, dbscan_1d_sklearn
@@ -16,7 +16,6 @@ from sumo_bireach.planners.shared.particles import (
     resample_select,
     sample_actions,
     select_action,
-    select_unsorted,
 )
 
 pytestmark = pytest.mark.unit
@@ -250,8 +249,8 @@ def _chain_numpy(a, w_s, w_d, eps, u, dbscan_eps, min_fraction, u_d):
     risk = 1.0 - float(w_s.min())
     w = combined_weight(w_s, w_d, eps)
     resampled = np.sort(a[resample(_Draw(), w, len(a))])
-    accel, labels = select_action(resampled, dbscan_eps, min_fraction, Clusterer.FAST,
-                                  risk > 0.0, u_d, A_MIN)
+    accel, labels = select_numpy(resampled, dbscan_eps, min_fraction, Clusterer.FAST,
+                                 risk > 0.0, u_d, A_MIN)
     return w, resampled, labels, accel
 
 
@@ -290,11 +289,13 @@ def test_resample_select_equals_the_numpy_chain_bit_for_bit(case):
 
 
 @pytest.mark.parametrize("kind", range(4))
-def test_select_unsorted_equals_select_action(kind):
-    """occluded-particles' selection from actions in any order (as resampling leaves them:
-    each particle's copies together) gives select_action's command and dbscan_1d's labels
-    (which test_dbscan1d holds to scikit-learn's), on spread, clustered and tied actions, a
-    single survivor, shuffled input and settings without any core point."""
+def test_select_action_equals_its_numpy_formulation(kind):
+    """The selection (dbscan_1d's labels, whose sorted path is one compiled pass after numpy's
+    sort, then the lowest cluster mean in one compiled pass) gives the numpy formulation's
+    command and labels (np.bincount's means; test_dbscan1d holds the labels to
+    scikit-learn's), on actions in any order as occluded-particles' resampling leaves them
+    (each particle's copies together) and ascending as bireach's: spread, clustered and tied
+    actions, a single survivor, shuffled input and settings without any core point."""
     rng = np.random.default_rng(10 + kind)
     for _ in range(30):
         m = int(rng.integers(20, 2000))
@@ -311,7 +312,8 @@ def test_select_unsorted_equals_select_action(kind):
         eps = float(rng.choice([0.05, 0.2, 0.5]))
         min_fraction = float(rng.choice([0.01, 0.05, 0.2, 1.5]))
         any_risk = bool(rng.random() < 0.5)
-        want = select_action(actions, eps, min_fraction, Clusterer.FAST, any_risk, -0.3, A_MIN)
-        got = select_unsorted(actions, eps, min_fraction, any_risk, -0.3, A_MIN)
-        assert got[0] == want[0]
-        np.testing.assert_array_equal(got[1], want[1])
+        for x in (actions, np.sort(actions)):
+            want = select_numpy(x, eps, min_fraction, Clusterer.FAST, any_risk, -0.3, A_MIN)
+            got = select_action(x, eps, min_fraction, Clusterer.FAST, any_risk, -0.3, A_MIN)
+            assert got[0] == want[0]
+            np.testing.assert_array_equal(got[1], want[1])

@@ -470,6 +470,45 @@ def test_many_edges_and_table_sizes_match_reference():
             _assert_matches_reference([0.5, -0.25], segs, _car(5, 0)[None], range_m, n_bins)
 
 
+def _visible_numpy(vis, xy):
+    """Visibility.visible as numpy formulated it before its compiled loop."""
+    pts = np.asarray(xy, dtype=float)
+    dx = pts[..., 0] - vis.sensor_xy[0]
+    dy = pts[..., 1] - vis.sensor_xy[1]
+    dist = np.hypot(dx, dy)
+    with np.errstate(invalid="ignore"):
+        idx = np.floor((np.arctan2(dy, dx) + np.pi) / vis.bin_width_rad).astype(np.intp)
+    idx %= vis.n_bins
+    return dist < vis.radius_m[idx]
+
+
+def test_visible_matches_the_numpy_formulation_bit_for_bit():
+    """The compiled point test gives numpy's answers: on random layouts and points, at the
+    sensor, on bin edges and the atan2 = +-pi seam, at the range, for NaN and infinite points,
+    and in any leading shape."""
+    rng = np.random.default_rng(4)
+    n_in = n_out = 0
+    for sensor, segs, cars, range_m, n_bins in _oracle_layouts(rng):
+        vis = compute_visibility(sensor, segs, cars, range_m, n_bins)
+        sx, sy = vis.sensor_xy
+        edges = -np.pi + np.arange(n_bins + 1) * vis.bin_width_rad
+        r = rng.uniform(0.0, 1.2 * range_m, n_bins + 1)
+        pts = np.concatenate([
+            vis.sensor_xy + rng.uniform(-1.3 * range_m, 1.3 * range_m, (300, 2)),
+            vis.sensor_xy + np.c_[r * np.cos(edges), r * np.sin(edges)],  # on the bin edges
+            [[sx - 10.0, sy], [sx - 10.0, sy - 0.0], [sx, sy], [sx + range_m, sy],
+             [np.nan, sy], [sx, np.inf], [-np.inf, np.inf]]])
+        got = vis.visible(pts)
+        want = _visible_numpy(vis, pts)
+        assert got.dtype == bool and got.tobytes() == want.tobytes()
+        cube = pts[:300].reshape(5, 30, 2, 2).transpose(0, 2, 1, 3)  # not contiguous
+        assert vis.visible(cube).tobytes() == _visible_numpy(vis, cube).tobytes()
+        assert vis.visible(pts[0]).shape == ()
+        n_in += int(got.sum())
+        n_out += int((~got).sum())
+    assert n_in > 1000 and n_out > 1000
+
+
 # --- footprints -------------------------------------------------------------------------------
 
 

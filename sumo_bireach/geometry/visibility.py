@@ -72,12 +72,10 @@ class Visibility:
             Boolean array of shape (...): distance < r[bin(angle)] (so also < R).
         """
         pts = np.asarray(xy, dtype=float)
-        dx = pts[..., 0] - self.sensor_xy[0]
-        dy = pts[..., 1] - self.sensor_xy[1]
-        dist = np.hypot(dx, dy)
-        idx = np.floor((np.arctan2(dy, dx) + np.pi) / self.bin_width_rad).astype(np.intp)
-        idx %= self.n_bins  # atan2 may return +pi exactly, which is bin 0's start
-        return dist < self.radius_m[idx]  # radius_m <= range_m by construction
+        flat = np.ascontiguousarray(pts.reshape(-1, 2))
+        seen = _visible(flat, float(self.sensor_xy[0]), float(self.sensor_xy[1]),
+                        self.bin_width_rad, self.n_bins, self.radius_m)
+        return seen.reshape(pts.shape[:-1])
 
     def vertices(self) -> np.ndarray:
         """Star-polygon vertices (r_i, phi_i), (r_i, phi_{i+1}) per bin, shape (V, 2), m.
@@ -192,7 +190,29 @@ def warm_up() -> None:
     """Load (or, the first time on a machine, compile) the compiled visibility loop, so that a
     worker pays for it before it is timed rather than in its first simulation."""
     car = np.array([[[5.0, -1.0], [9.0, -1.0], [9.0, 1.0], [5.0, 1.0]]])
-    compute_visibility((0.0, 0.0), np.array([[-5.0, 5.0, 5.0, 5.0]]), car, 50.0, 16)
+    vis = compute_visibility((0.0, 0.0), np.array([[-5.0, 5.0, 5.0, 5.0]]), car, 50.0, 16)
+    pts = np.zeros((1, 2))
+    vis.visible(pts)
+    pts.flags.writeable = False  # the planners' cached cell midpoints
+    vis.visible(pts)
+
+
+@numba.njit(cache=True)
+def _visible(xy, sx, sy, width, n_bins, radius):
+    """Visibility.visible's loop: point i is visible when its distance from the sensor is below
+    the radius of its angular bin floor((atan2(dy, dx) + pi) / width) mod B (atan2 may return
+    +pi exactly, which is bin 0's start); a NaN point is not."""
+    out = np.empty(xy.shape[0], np.bool_)
+    for i in range(xy.shape[0]):
+        dx = xy[i, 0] - sx
+        dy = xy[i, 1] - sy
+        dist = math.hypot(dx, dy)
+        pos = (math.atan2(dy, dx) + np.pi) / width
+        if not (dist == dist and pos == pos):
+            out[i] = False
+            continue
+        out[i] = dist < radius[np.int64(math.floor(pos)) % n_bins]
+    return out
 
 
 @numba.njit(cache=True)

@@ -88,7 +88,9 @@ def candidates_with(grid: np.ndarray, u_d: float) -> np.ndarray:
         return np.unique(np.append(grid, u_d))
     if k < len(grid) and grid[k] == u_d:
         return grid.copy()
-    return np.insert(grid, k, u_d)
+    out = np.empty(len(grid) + 1)
+    out[:k], out[k], out[k + 1:] = grid[:k], u_d, grid[k:]
+    return out
 
 
 def admissible(s0: float, v0: float, cands: np.ndarray, gates: list[Gate] | tuple[Gate, ...],

@@ -73,10 +73,8 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from ..._arrays import ramp
-
 __all__ = ["ascending_labels", "dbscan_1d", "dbscan_1d_sklearn", "min_core_count",
-           "neighbour_ranges"]
+           "neighbour_ranges", "sorted_labels"]
 
 # sklearn's NearestNeighbors(algorithm="auto") uses brute force iff n_neighbors (5) >= n // 2.
 _BRUTE_MAX_N = 11
@@ -241,18 +239,6 @@ def _fix_upper_bounds(u: np.ndarray, hi: np.ndarray, r2: float, sub: np.ndarray)
     hi[sub] = h
 
 
-class _Spans(NamedTuple):
-    """The clusters of ascending input, left to right (see :func:`_ascending_spans`)."""
-
-    core: np.ndarray  # positions of the core points
-    split: np.ndarray  # i where cluster boundaries fall between core[i] and core[i + 1]
-    hi: np.ndarray  # per core point, one past its last neighbour
-    lo: np.ndarray  # (n,): the first neighbour of each point
-
-
-_NO_SPANS = _Spans(*(np.zeros(0, dtype=np.intp) for _ in range(4)))  # all noise
-
-
 @numba.njit(cache=True)
 def neighbour_ranges(x, eps):
     """Per point k of ascending ``x``, its neighbours lo[k] .. hi[k] - 1: the j with
@@ -321,23 +307,6 @@ def min_core_count(n: int, min_samples: float) -> int | None:
     return math.ceil(max(min_samples, 1.0))
 
 
-def _ascending_spans(x: np.ndarray, eps: float, min_samples: float) -> _Spans:
-    """The neighbourhoods and clusters of ascending, finite, unweighted ``x`` with n > 11: the
-    clusters' core points and spans (:class:`_Spans`; no core point: all noise)."""
-    min_count = min_core_count(x.shape[0], min_samples)
-    if min_count is None:
-        return _NO_SPANS
-    lo, hi = neighbour_ranges(x, eps)
-    core = np.flatnonzero(hi - lo >= min_count)  # positions of the core points
-    if core.size == 0:
-        return _NO_SPANS
-    # Consecutive core points c < c' are in one cluster iff they are neighbours, i.e.
-    # hi[c] > c' (and then so are all points between them); a cluster ends at each split.
-    h = hi[core]
-    split = np.flatnonzero(h[:-1] <= core[1:])
-    return _Spans(core, split, h, lo)
-
-
 def _dbscan_ascending(x: np.ndarray, eps: float, min_samples: float) -> np.ndarray:
     """Ascending, finite, unweighted ``x`` with n > 11 (bireach's call), in one compiled pass.
 
@@ -355,37 +324,59 @@ def _dbscan_ascending(x: np.ndarray, eps: float, min_samples: float) -> np.ndarr
 
 
 def _dbscan_sorted(x: np.ndarray, eps: float, min_samples: float) -> np.ndarray:
-    """Unweighted, finite ``x`` in any order with n > 11 (occluded-particles' call): the
-    ascending path's clusters of the sorted copy, renumbered as sklearn numbers them (by the
-    smallest original index of a core point, :func:`_cluster_numbers`); a border point between
-    two clusters takes the smaller of their labels.
+    """Unweighted, finite ``x`` in any order with n > 11 (occluded-particles' call): numpy's
+    sort, then one compiled pass (:func:`sorted_labels`): the ascending path's clusters of the
+    sorted copy, numbered as sklearn numbers them (by the smallest original index of a core
+    point); a border point between two clusters takes the smaller of their labels.
 
     Duplicates need no stable sort: equal values share neighbourhood, core status and label.
     """
-    n = x.shape[0]
+    min_count = min_core_count(x.shape[0], min_samples)
+    if min_count is None:
+        return np.full(x.shape[0], -1, dtype=np.intp)
     order = np.argsort(x)
-    spans = _ascending_spans(x[order], eps, min_samples)
-    if spans.core.size == 0:
-        return np.full(n, -1, dtype=np.intp)
-    core, split, h, lo = spans
-    # cluster i holds the core points core[starts[i] : starts[i + 1]]
-    starts = np.concatenate(([0], split + 1))
-    first_index = np.minimum.reduceat(order[core], starts)
-    number = np.empty(len(starts), dtype=np.intp)
-    number[np.argsort(first_index)] = ramp(len(starts))
-    firsts = core[starts].tolist()
-    ends = [*h[split].tolist(), int(h[-1])]
-    sorted_labels = np.full(n, -1, dtype=np.intp)
-    end = 0
+    return sorted_labels(x[order], order, eps, min_count)
+
+
+@numba.njit(cache=True)
+def sorted_labels(xs, order, eps, min_count):
+    """Labels of ``x`` with ``xs = x[order]`` ascending, core points having at least
+    ``min_count`` neighbours: the clusters of the sorted copy left to right (consecutive core
+    points c < c' are in one cluster iff hi[c] > c'), numbered by the smallest original index
+    of a core point in each; a border point between two clusters in the smaller label."""
+    n = xs.shape[0]
+    labels = np.full(n, -1, np.intp)
+    lo, hi = neighbour_ranges(xs, eps)
+    c_first = np.empty(n, np.int64)  # per cluster, its first core position
+    c_stop = np.empty(n, np.int64)  # one past its last core point's last neighbour
+    c_index = np.empty(n, np.int64)  # the smallest index of a core point in it
+    n_cl = 0
     prev = -1
-    for label, first, stop in zip(number.tolist(), firsts, ends, strict=True):
-        lo_first = int(lo[first])
-        if lo_first < end:  # border points of both this cluster and the previous one
-            sorted_labels[lo_first:end] = min(prev, label)
-        sorted_labels[max(lo_first, end) : stop] = label
-        end, prev = stop, label
-    labels = np.empty(n, dtype=np.intp)
-    labels[order] = sorted_labels
+    for c in range(n):
+        if hi[c] - lo[c] < min_count:
+            continue
+        if prev < 0 or hi[prev] <= c:
+            c_first[n_cl] = c
+            c_index[n_cl] = order[c]
+            n_cl += 1
+        else:
+            c_index[n_cl - 1] = min(c_index[n_cl - 1], order[c])
+        c_stop[n_cl - 1] = hi[c]
+        prev = c
+    if n_cl == 0:
+        return labels
+    number = np.empty(n_cl, np.intp)
+    number[np.argsort(c_index[:n_cl])] = np.arange(n_cl)
+    end = 0
+    prev_label = -1
+    for k in range(n_cl):
+        label = number[k]
+        lo_first = lo[c_first[k]]
+        for q in range(lo_first, end):  # border points of this cluster and the previous one
+            labels[order[q]] = min(prev_label, label)
+        for q in range(max(lo_first, end), c_stop[k]):
+            labels[order[q]] = label
+        end, prev_label = c_stop[k], label
     return labels
 
 

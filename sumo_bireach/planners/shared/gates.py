@@ -8,6 +8,7 @@ baseline and the bireach-plus gate.
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass, field
 
 import numba
@@ -17,6 +18,7 @@ from ...caches import cache
 from ...network import Movement, RoadMap
 from .conflicts import GRID_M, ConflictZone
 from .overlap import OverlapTable, overlap_tables
+from .particles import np_minimum
 
 # Paths closer than this (m) run along the same lane: the zone is a merge, not a crossing.
 _COINCIDE_M = 0.5
@@ -144,38 +146,72 @@ def plans_clear(s: np.ndarray, t: np.ndarray, gates: list[Gate] | tuple[Gate, ..
     phantom: the phantom set arrives eventually.
     """
     keep = [k for k, ag in enumerate(agents)
-            if np.isfinite(ag.phantom_front_s) or ag.observed]
+            if math.isfinite(ag.phantom_front_s) or ag.observed]
     if not keep:
         return np.ones(s.shape[:2], dtype=bool)
     # Every grid entry is either an interval (lo <= hi, both finite) or "no overlap" (+inf,
     # -inf), so a finite lo already says the ego is in overlap reach, and an other's position
     # o >= lo can only hold there: the upper ends are needed only for the observed vehicles.
-    lo_g, hi_g = stacked_grids(tuple(gates[k] for k in keep))
+    lo_g, hi_g, first, last = stacked_grids(tuple(gates[k] for k in keep))
     g_clear = np.array([gates[k].clear_s if clear_s is None else clear_s[k] for k in keep],
                        dtype=float)
     o_clear = g_clear if observed_clear_s is None else \
         np.array([observed_clear_s[k] for k in keep], dtype=float)
-    # the phantom fronts at t[1:] (a row of -inf where nothing hides) and every observed track
-    # at t, with the index of its zone
+    # the phantom sets (front, speed and, for one waiting behind a standing vehicle, the
+    # acceleration and speed of Agents.phantom_start; NaN otherwise) and every observed
+    # vehicle (an observed_track entry, NaN-padded), with the index of its zone
     n_t = s.shape[-1]
-    has = np.array([np.isfinite(agents[k].phantom_front_s) for k in keep])
-    front = np.full((len(keep), max(n_t - 1, 0)), -np.inf)
-    tracks, owner = [], []
+    sets, has, tracks, owner = [], [], [], []
     for j, k in enumerate(keep):
-        if has[j]:
-            front[j] = agents[k].phantom_front(t[1:])
-        for entry in agents[k].observed:
-            tracks.append(observed_track(entry, t))
+        ag = agents[k]
+        has.append(math.isfinite(ag.phantom_front_s))
+        sets.append((ag.phantom_front_s, ag.phantom_speed_mps,
+                     *(ag.phantom_start or (np.nan, np.nan))))
+        for entry in ag.observed:
+            tracks.append(entry if len(entry) == 4 else (*entry, np.nan, np.nan))
             owner.append(j)
-    track = np.array(tracks, dtype=float).reshape(len(tracks), n_t)
     ok = _clear(np.ascontiguousarray(s, dtype=float).reshape(-1, n_t), float(s0),
-                v0 <= 1e-3, 1.0 / GRID_M, lo_g, hi_g, g_clear, o_clear, front, has, track,
-                np.array(owner, dtype=np.int64))
+                v0 <= 1e-3, 1.0 / GRID_M, lo_g, hi_g, first, last, g_clear, o_clear,
+                np.array(sets, dtype=float), np.array(has, dtype=np.bool_),
+                np.array(tracks, dtype=float).reshape(len(tracks), 4),
+                np.array(owner, dtype=np.int64), np.require(t, float, ("C", "W")))
     return ok.reshape(s.shape[:2])
 
 
 @numba.njit(cache=True)
-def _clear(s, s0, standing, inv_grid, lo_g, hi_g, g_clear, o_clear, front, has, track, owner):
+def _track(s_o, v_o, a_o, cap, t):
+    """:func:`observed_track` of one entry at one time (``a_o`` NaN: constant speed), its
+    operations in its order."""
+    if a_o != a_o:
+        return s_o + v_o * t
+    t_up = max(cap - v_o, 0.0) / a_o
+    tt = np_minimum(t, t_up)
+    return s_o + v_o * tt + 0.5 * a_o * tt * tt + max(cap, v_o) * (t - tt)
+
+
+@numba.njit(cache=True)
+def _fronts(sets, has, tracks, t):
+    """The phantom fronts at t[1:] (K, T - 1; -inf where nothing hides; Agents.phantom_front)
+    and the observed tracks at t (M, T)."""
+    n_t = t.shape[0]
+    front = np.full((sets.shape[0], max(n_t - 1, 0)), -np.inf)
+    for j in range(sets.shape[0]):
+        if has[j]:
+            for q in range(n_t - 1):
+                if sets[j, 2] != sets[j, 2]:
+                    front[j, q] = sets[j, 0] + sets[j, 1] * t[q + 1]
+                else:
+                    front[j, q] = _track(sets[j, 0], 0.0, sets[j, 2], sets[j, 3], t[q + 1])
+    track = np.empty((tracks.shape[0], n_t))
+    for m in range(tracks.shape[0]):
+        for q in range(n_t):
+            track[m, q] = _track(tracks[m, 0], tracks[m, 1], tracks[m, 2], tracks[m, 3], t[q])
+    return front, track
+
+
+@numba.njit(cache=True)
+def _clear(s, s0, standing, inv_grid, lo_g, hi_g, first, last, g_clear, o_clear, sets, has,
+           tracks, owner, t):
     """:func:`plans_clear`'s loop, plan by plan (rows of ``s``, (N, T)). A position's grid
     cell is floor(s / GRID_M) clipped to the grids, where a standing ego (``standing``) that
     has not moved from ``s0`` looks back by the standing tolerance. A plan is not clear at
@@ -183,33 +219,56 @@ def _clear(s, s0, standing, inv_grid, lo_g, hi_g, g_clear, o_clear, front, has, 
     front at t[q+1] reaches the step's overlap interval (``front >= min(lo[q], lo[q+1])``), or
     it ends inside the zone while something hides (``s[-1] < g_clear`` and a finite lo
     there), or, before ``o_clear``, an observed track meets the step's interval (``o[q+1] >=
-    min lo`` and ``o[q] <= max hi``)."""
+    min lo`` and ``o[q] <= max hi``).
+
+    Only steps with an end in zone j's cells ``first[j] .. last[j]`` (where its lo is finite)
+    can meet any of these: elsewhere lo is +inf and hi -inf, which no finite front or track
+    reaches. Where a plan's cells never decrease, those steps are one run, found by binary
+    search; a plan that goes back, or a front or track that is not finite, is checked step
+    by step."""
     n, n_t = s.shape
     n_g, n_cells = lo_g.shape
+    front, track = _fronts(sets, has, tracks, t)
+    finite = True  # fronts below +inf and finite tracks: the runs may be used
+    for j in range(n_g):
+        if has[j]:
+            for q in range(front.shape[1]):
+                finite &= front[j, q] < np.inf
+    for m in range(track.shape[0]):
+        for q in range(n_t):
+            finite &= abs(track[m, q]) < np.inf
     ok = np.ones(n, dtype=np.bool_)
     cell = np.empty(n_t, dtype=np.int64)
     for i in range(n):
+        ascending = finite
         for q in range(n_t):
             look = s[i, q]
             if standing and abs(look - s0) <= 1e-9:  # it may stay where SUMO let it rest
                 look = look - _STANDING_TOL_M
             c = np.int64(np.floor(look * inv_grid))
             cell[q] = min(max(c, 0), n_cells - 1)
+            if q and cell[q] < cell[q - 1]:
+                ascending = False
         for j in range(n_g):
+            q0, q1 = 0, n_t - 1  # the steps [t_q, t_q+1] to check, q0 <= q < q1
+            if ascending:
+                a = np.searchsorted(cell, first[j])  # the first sample in the zone's cells
+                b = np.searchsorted(cell, last[j], "right")  # the first one past them
+                q0, q1 = max(a - 1, 0), min(b, n_t - 1)
             if _conflict(s[i], cell, lo_g[j], hi_g[j], g_clear[j], o_clear[j], front[j],
-                         has[j], track, owner, j):
+                         has[j], track, owner, j, q0, q1):
                 ok[i] = False
                 break
     return ok
 
 
 @numba.njit(cache=True)
-def _conflict(s, cell, lo, hi, clear, o_clear, front, has, track, owner, j):
+def _conflict(s, cell, lo, hi, clear, o_clear, front, has, track, owner, j, q0, q1):
     """Whether one plan (positions ``s`` in grid cells ``cell``) is not clear at zone ``j``
-    (its grid ``lo``, ``hi``; see :func:`_clear`)."""
+    (its grid ``lo``, ``hi``; see :func:`_clear`), its steps q0 <= q < q1 checked."""
     n_t = s.shape[0]
     if has:
-        for q in range(n_t - 1):
+        for q in range(q0, q1):
             if s[q] < clear and front[q] >= min(lo[cell[q]], lo[cell[q + 1]]):
                 return True
         if s[n_t - 1] < clear and lo[cell[n_t - 1]] < np.inf:
@@ -217,7 +276,7 @@ def _conflict(s, cell, lo, hi, clear, o_clear, front, has, track, owner, j):
     for m in range(track.shape[0]):
         if owner[m] != j:
             continue
-        for q in range(n_t - 1):
+        for q in range(q0, q1):
             if s[q] < o_clear:
                 a, b = cell[q], cell[q + 1]
                 if (track[m, q + 1] >= min(lo[a], lo[b])
@@ -232,19 +291,27 @@ def warm_up() -> None:
     grid = np.array([[np.inf, 1.0, np.inf]])
     clear = np.ones(1)
     for standing in (False, True):
-        _clear(np.zeros((1, 2)), 0.0, standing, 1.0 / GRID_M, grid, -grid, clear, clear,
-               np.zeros((1, 1)), np.ones(1, dtype=bool), np.zeros((1, 2)),
-               np.zeros(1, dtype=np.int64))
+        _clear(np.zeros((1, 2)), 0.0, standing, 1.0 / GRID_M, grid, -grid,
+               np.ones(1, dtype=np.int64), np.ones(1, dtype=np.int64), clear, clear,
+               np.array([[0.0, 1.0, 1.0, 2.0]]), np.ones(1, dtype=bool),
+               np.array([[0.0, 1.0, np.nan, np.nan]]), np.zeros(1, dtype=np.int64),
+               np.arange(2.0))
 
 
 @cache(maxsize=512)
-def stacked_grids(gates: tuple[Gate, ...]) -> tuple[np.ndarray, np.ndarray]:
+def stacked_grids(gates: tuple[Gate, ...]
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The gates' overlap grids (:attr:`Gate._route_grid`) stacked (G, n), padded with "no
-    overlap" to a common length (cached per tuple of gates, which hash by identity)."""
+    overlap" to a common length, and per gate its first and last cell with an interval (G,)
+    (n and -1 for a gate with none); cached per tuple of gates, which hash by identity."""
     grids = [g._route_grid for g in gates]
     n = max(len(lo) for lo, _ in grids)
     lo_s, hi_s = np.full((len(gates), n), np.inf), np.full((len(gates), n), -np.inf)
+    first, last = np.full(len(gates), n, dtype=np.int64), np.full(len(gates), -1, dtype=np.int64)
     for j, (lo, hi) in enumerate(grids):
         lo_s[j, :len(lo)], hi_s[j, :len(hi)] = lo, hi
-    return lo_s, hi_s
+        cells = np.flatnonzero(lo < np.inf)
+        if len(cells):
+            first[j], last[j] = cells[0], cells[-1]
+    return lo_s, hi_s, first, last
 

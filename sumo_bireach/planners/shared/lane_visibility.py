@@ -11,12 +11,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
-from ..._arrays import ramp
 from ...caches import cache
 from ...geometry.visibility import Visibility
 from ...network import Movement
+from .particles import np_maximum, np_minimum
 
 
 @cache(maxsize=4096)
@@ -87,6 +88,30 @@ def path_visibility(vis: Visibility, movement: Movement, ds: float = 0.5) -> Pat
     return PathVisibility(movement, float(ds), visible, cum)
 
 
+def paths_visible(vis: Visibility, movements: tuple[Movement, ...], ds: float = 0.5
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Which cells of each movement's path are visible (:attr:`PathVisibility.visible` of
+    :func:`path_visibility` for each), in one call for all of them.
+
+    Returns:
+        (visible, first): the movements' cells one after another (P,) bool, and where each
+        movement's cells start (M + 1,): movement k's are ``visible[first[k]:first[k + 1]]``.
+    """
+    pts, first = _stacked_midpoints(tuple(movements), float(ds))
+    return vis.visible(pts), first
+
+
+@cache(maxsize=1024)
+def _stacked_midpoints(movements: tuple[Movement, ...], ds: float
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    mids = [_cell_midpoints(mv, ds) for mv in movements]
+    pts = np.concatenate(mids) if mids else np.zeros((0, 2))
+    first = np.concatenate([[0], np.cumsum([len(m) for m in mids])]).astype(np.int64)
+    for arr in (pts, first):
+        arr.flags.writeable = False
+    return pts, first
+
+
 def leading_edges_within(vis: Visibility, movements: list[Movement], s_before: list[float],
                          reach_m: float, ds: float = 0.5) -> list[float]:
     """Per movement, :meth:`PathVisibility.leading_edge` looking only ``reach_m`` upstream of
@@ -111,17 +136,36 @@ class _EdgeWindows:
     ds: float
 
     def edges(self, vis: Visibility) -> list[float]:
-        ds = self.ds
-        # empty windows: s_before clipped to the path; all visible: the window's start
-        out = np.where(self.nonempty, self.k_start * ds,
-                       np.maximum(np.minimum(self.s_before, self.k_end * ds), 0.0))
-        if len(self.pts):
-            hidden = np.where(vis.visible(self.pts), -1, ramp(len(self.pts)))
-            last = np.maximum.reduceat(hidden, self.first[self.nonempty])  # last hidden cell
-            k = np.flatnonzero(self.nonempty)[last >= 0]
-            last = last[last >= 0] - self.first[k]
-            out[k] = np.minimum((self.k_start[k] + last + 1) * ds, self.s_before[k])
-        return out.tolist()
+        seen = vis.visible(self.pts) if len(self.pts) else np.zeros(0, dtype=bool)
+        return _window_edges(seen, self.k_start, self.k_end, self.s_before, self.first,
+                             self.ds).tolist()
+
+
+@numba.njit(cache=True)
+def _window_edges(seen, k_start, k_end, s_before, first, ds):
+    """_EdgeWindows.edges' loop: per window, the end of its last hidden cell (``seen`` of its
+    cells, from ``first`` on), capped at s_before; the window's start when all of it is seen;
+    for an empty window, s_before clipped to [0, the path's end]."""
+    out = np.empty(k_start.shape[0])
+    for w in range(k_start.shape[0]):
+        n = k_end[w] - k_start[w]
+        if n <= 0:
+            out[w] = np_maximum(np_minimum(s_before[w], k_end[w] * ds), 0.0)
+            continue
+        out[w] = k_start[w] * ds
+        for q in range(n - 1, -1, -1):
+            if not seen[first[w] + q]:
+                out[w] = np_minimum((k_start[w] + q + 1) * ds, s_before[w])
+                break
+    return out
+
+
+def warm_up() -> None:
+    """Load (or compile) the compiled loop with the argument types the planners pass."""
+    k0, k1, s = np.zeros(1, dtype=np.int64), np.ones(1, dtype=np.int64), np.ones(1)
+    for arr in (k0, k1, s):
+        arr.flags.writeable = False  # as _EdgeWindows holds them
+    _window_edges(np.zeros(1, dtype=bool), k0, k1, s, k0, 0.5)
 
 
 @cache(maxsize=1024)

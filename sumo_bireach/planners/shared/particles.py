@@ -17,7 +17,6 @@ from .dbscan1d import (
     dbscan_1d,
     dbscan_1d_sklearn,
     min_core_count,
-    neighbour_ranges,
 )
 
 __all__ = [
@@ -29,7 +28,6 @@ __all__ = [
     "resample_select",
     "sample_actions",
     "select_action",
-    "select_unsorted",
     "weigh_and_resample",
 ]
 
@@ -257,15 +255,10 @@ def select_action(actions: np.ndarray, eps: float, min_fraction: float,
         labels = np.asarray(dbscan_1d_sklearn(x, eps, min_samples))
     else:
         labels = dbscan_1d(x, eps, min_samples)
-    member = labels >= 0
-    if not member.any():
-        return (float(a_min) if any_risk else float(u_d)), labels
-    lab = labels[member]
-    sums = np.bincount(lab, weights=x[member])
-    counts = np.bincount(lab)
-    means = sums / np.maximum(counts, 1)
-    means[counts == 0] = np.inf
-    return float(means.min()), labels
+    fallback = float(a_min) if any_risk else float(u_d)
+    if not len(labels):
+        return fallback, labels
+    return float(_lowest_mean(x, labels, int(labels.max()) + 1, fallback)), labels
 
 
 @numba.njit(cache=True)
@@ -356,77 +349,6 @@ def _lowest_mean(x, labels, n_lab, fallback):
     return best
 
 
-@numba.njit(cache=True)
-def _select_sorted(xs, order, dbscan_eps, min_count, fallback):
-    """select_unsorted's loop: DBSCAN of ``x`` (``xs = x[order]`` ascending) as
-    :func:`dbscan_1d` labels it (its sorted path: the clusters of the sorted copy numbered by
-    the smallest index of a core point, a border point between two clusters in the smaller of
-    their labels), then the lowest cluster mean, each cluster summed in index order (as
-    ``np.bincount``)."""
-    n = xs.shape[0]
-    labels = np.full(n, -1, np.intp)
-    if min_count < 0:
-        return labels, fallback
-    lo, hi = neighbour_ranges(xs, dbscan_eps)
-    # clusters left to right: consecutive core points c < c' are in one cluster iff hi[c] > c';
-    # sklearn numbers them by the smallest index of a core point
-    c_first = np.empty(n, np.int64)  # per cluster, its first core position
-    c_stop = np.empty(n, np.int64)  # one past its last core point's last neighbour
-    c_index = np.empty(n, np.int64)  # the smallest index of a core point in it
-    n_cl = 0
-    prev = -1
-    for c in range(n):
-        if hi[c] - lo[c] < min_count:
-            continue
-        if prev < 0 or hi[prev] <= c:
-            c_first[n_cl] = c
-            c_index[n_cl] = order[c]
-            n_cl += 1
-        else:
-            c_index[n_cl - 1] = min(c_index[n_cl - 1], order[c])
-        c_stop[n_cl - 1] = hi[c]
-        prev = c
-    if n_cl == 0:
-        return labels, fallback
-    number = np.empty(n_cl, np.intp)
-    number[np.argsort(c_index[:n_cl])] = np.arange(n_cl)
-    end = 0
-    prev_label = -1
-    for k in range(n_cl):
-        label = number[k]
-        lo_first = lo[c_first[k]]
-        for q in range(lo_first, end):  # border points of this cluster and the previous one
-            labels[order[q]] = min(prev_label, label)
-        for q in range(max(lo_first, end), c_stop[k]):
-            labels[order[q]] = label
-        end, prev_label = c_stop[k], label
-    x = np.empty(n)
-    for q in range(n):
-        x[order[q]] = xs[q]
-    return labels, _lowest_mean(x, labels, n_cl, fallback)
-
-
-def select_unsorted(x: np.ndarray, eps: float, min_fraction: float, any_risk: bool,
-                    u_d: float, a_min: float) -> tuple[float, np.ndarray]:
-    """:func:`select_action` with the fast clusterer, for actions in any order (as
-    occluded-particles' resampling leaves them): numpy's sort, then one compiled pass that
-    gives the same command and labels.
-
-    Returns:
-        (command in m/s², DBSCAN labels (N,) with -1 for noise).
-    """
-    x = np.asarray(x, dtype=float)
-    n = len(x)
-    if n <= 11 or not np.isfinite(x).all():  # dbscan_1d's other routes
-        return select_action(x, eps, min_fraction, Clusterer.FAST, any_risk, u_d, a_min)
-    order = np.argsort(x)
-    min_count = min_core_count(n, min_fraction * n)
-    labels, accel = _select_sorted(x[order], order, float(eps),
-                                   -1 if min_count is None else min_count,
-                                   float(a_min) if any_risk else float(u_d))
-    return float(accel), labels
-
-
 def resample_select(a: np.ndarray, w_s: np.ndarray, w_d: np.ndarray, eps: float, risk: float,
                     u: float, dbscan_eps: float, min_fraction: float, u_d: float,
                     a_min: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
@@ -463,7 +385,7 @@ def warm_up() -> None:
     """Load (or compile) the compiled loops with the argument types the filters pass."""
     sample_actions(np.random.default_rng(0), np.zeros(24), 24, 0.1, 0.25, -1.0, 1.0)
     x = np.linspace(-1.0, 1.0, 24)
-    select_unsorted(x[::-1].copy(), 0.1, 0.05, False, 0.0, -1.0)
+    select_action(x[::-1].copy(), 0.1, 0.05, Clusterer.FAST, False, 0.0, -1.0)
     for risk in (0.0, 0.5):
         resample_select(x, np.full(24, 1.0 - risk), np.ones(24), 0.001, risk, 0.5, 0.1, 0.05,
                         0.0, -1.0)

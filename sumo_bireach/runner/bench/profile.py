@@ -83,6 +83,7 @@ PLANNER_PARTS: tuple[tuple[str, str], ...] = (
     ("resample, select", "sumo_bireach.planners.shared.particles:resample_select"),
     # the set checks: leading-edge and the bireach-plus gate
     ("lane visibility", "sumo_bireach.planners.shared.lane_visibility:path_visibility"),
+    ("lane visibility", "sumo_bireach.planners.shared.lane_visibility:paths_visible"),
     ("leading edges", "sumo_bireach.planners.shared.lane_visibility:leading_edges_within"),
     ("plans", "sumo_bireach.planners.leading_edge:plan_positions"),
     ("plans", "sumo_bireach.planners.leading_edge:held_then_brake"),
@@ -96,7 +97,9 @@ PLANNER_PARTS: tuple[tuple[str, str], ...] = (
     ("gate verdicts, rest", "sumo_bireach.planners.bireach_plus:BireachPlusPlanner._verdicts"),
     # occluded-particles
     ("phantoms", "sumo_bireach.planners.occluded_particles:sample_phantoms"),
+    ("phantoms", "sumo_bireach.planners.occluded_particles:phantoms_on"),
     ("near tables", "sumo_bireach.planners.occluded_particles:near_table"),
+    ("trajectories", "sumo_bireach.planners.occluded_particles:trajectories"),
     ("count overlaps", "sumo_bireach.planners.occluded_particles:count_overlaps"),
     # the oracle
     ("s-t search", "sumo_bireach.planners.shared.st_search:plan_from"),
