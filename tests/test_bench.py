@@ -67,9 +67,16 @@ def test_bench_sweep_reports_medians_of_rounds_and_the_ratio_to_naive():
     ratios = [p / n for p, n in zip(by["bireach-plus"]["rounds_core_s_per_sim"],
                                     by["naive"]["rounds_core_s_per_sim"], strict=True)]
     assert by["bireach-plus"]["core_s_vs_naive"] == pytest.approx(median(ratios), rel=1e-2)
+    assert by["bireach-plus"]["rounds_core_s_vs_naive"] == pytest.approx(ratios, rel=1e-2)
+    assert by["naive"]["rounds_core_s_vs_naive"] == [1.0, 1.0, 1.0]
     text = format_bench(records, nets, scenarios=2)
     assert "medians of 3 rounds" in text
     assert "target: bireach-plus <= 0.25 core-s/sim at j=1" in text
+    each = ", ".join(f"{q:.2f}" for q in by["bireach-plus"]["rounds_core_s_vs_naive"])
+    verdict = "meets" if by["bireach-plus"]["core_s_vs_naive"] <= 3.5 else "MISSES"
+    assert (f"target: bireach-plus <= 3.5 x naive at j=1: "
+            f"{by['bireach-plus']['core_s_vs_naive']:.2f} ({verdict}; rounds {each})") in text
+    assert "target: bireach <= 1.8" not in text  # only the planners the bench ran
     with pytest.raises(InputError, match="--rounds"):
         run_bench(Config(), ["naive"], jobs_list=(1,), scenarios=1, rounds=0)
 

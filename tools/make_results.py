@@ -56,6 +56,7 @@ CURVE_SPEEDS = (2, 3, 6, 8, 12)
 SIDE_SWEEPS = ("seed1", *(f"curve-vh{v}" for v in CURVE_SPEEDS), "bireach-cutout",
                "traffic-sumo")
 DEFAULT_HIDDEN_SPEED = 4
+BENCH_ROUNDS = 5  # bench sweep's rounds: one round's ratio moves by a tenth or more
 PAPER = {"bireach": (0.20, "10 out of 74"), "occluded-particles": (1.70, "0 out of 74")}
 DATA = ROOT / "docs" / "data"
 FIGS = ROOT / "docs" / "figures"
@@ -89,7 +90,11 @@ def _machine() -> str:
 
 def _md_table(records: list[dict], keys: list[str]) -> str:
     head = "| " + " | ".join(keys) + " |\n|" + "---|" * len(keys) + "\n"
-    body = "".join("| " + " | ".join(f"{r.get(k, '')}" for k in keys) + " |\n" for r in records)
+    def cell(v: object) -> str:
+        return ", ".join(f"{x}" for x in v) if isinstance(v, list) else f"{v}"
+
+    body = "".join("| " + " | ".join(cell(r.get(k, "")) for k in keys) + " |\n"
+                   for r in records)
     return head + body
 
 
@@ -415,7 +420,8 @@ def main(argv: list[str] | None = None) -> int:
         feas = json.loads(_cli("bench", "feasibility", "--json", capture=True))
         sweep = json.loads(_cli("bench", "sweep", "--planners",
                                 "bireach,bireach-plus,leading-edge,occluded-particles,naive,"
-                                "oracle", "--json", capture=True))
+                                "oracle", "--rounds", str(BENCH_ROUNDS), "--json",
+                                capture=True))
         bench = ("## Benchmarks\n\n`sumo-bireach bench planners --json` (median and p95 of "
                  "`plan()` over 200 calls after warm-up, recorded observations):\n\n"
                  + _md_table(planners, ["planner", "particles", "case", "occluded_m",
@@ -426,11 +432,13 @@ def main(argv: list[str] | None = None) -> int:
                  + _md_table([feas], ["scenarios", "feasible", "search_median_ms",
                                       "search_p95_ms", "search_max_ms", "naive_sim_median_ms",
                                       "ratio_search_to_sim"])
-                 + "\n`sumo-bireach bench sweep --json` (medians of 3 rounds, fresh workers "
-                   "for every measurement; `core_s_vs_naive`: over naive's in the same "
-                   "round):\n\n"
+                 + f"\n`sumo-bireach bench sweep --rounds {BENCH_ROUNDS} --json` (medians of "
+                   f"{BENCH_ROUNDS} rounds; in each, every planner with fresh workers, the "
+                   "planners in turn network by network; `core_s_vs_naive`: over naive's in "
+                   "the same round, and each round's):\n\n"
                  + _md_table(sweep, ["planner", "jobs", "sims", "sims_per_s",
-                                     "core_s_per_sim", "core_s_vs_naive"]) + "\n")
+                                     "core_s_per_sim", "core_s_vs_naive",
+                                     "rounds_core_s_vs_naive"]) + "\n")
     pngs = sorted(p.relative_to(ROOT / "docs") for p in FIGS.rglob("*.png")
                   if "frame_" not in p.name or p.name.endswith("000.png"))
     figures = "".join(f"![{p.stem}]({p.as_posix()})\n" for p in pngs)

@@ -7,10 +7,12 @@ pool, journal, fsync), in a temporary results folder. Workers are started, have 
 simulation code (libsumo and the built-in planners included) and loaded the networks before
 the clock starts.
 
-The sweep is repeated ``rounds`` times (default 3). Within a round every planner runs once per
-job count, in an order that rotates from round to round, and ``naive`` always runs: it is the
-baseline, measured in the same round on the same machine state. Reported per planner and job
-count, each the median over the rounds:
+The sweep is repeated ``rounds`` times (default 3). Within a round and job count every planner
+has its own fresh workers, and the planners take turns network by network (10 simulations
+each), in an order that rotates from round to round; ``naive`` always runs: it is the
+baseline, measured within seconds of every other planner, so that the machine's slow spells
+(on a shared machine they come and go within a minute) fall on all of them alike. Reported
+per planner and job count, each the median over the rounds:
 
 - ``sims_per_s``: simulations finished per wall-clock second;
 - ``core_s_per_sim``: the workers' CPU time summed over the runs (``time.process_time`` around
@@ -21,9 +23,9 @@ count, each the median over the rounds:
   workers at the end of the sweep included);
 - the speedup from 1 to 2 jobs (the ratio of the medians of sims_per_s).
 
-Every measurement starts fresh workers (warmed up as above, nothing more), so none finds the
-per-route caches (conflict zones, overlap tables) of an earlier one: each is the cost of a
-10-scenario sweep from scratch, which a long sweep amortises further.
+Every planner's workers start fresh in each round (warmed up as above, nothing more), so none
+finds the per-route caches (conflict zones, overlap tables) of another planner or round: each
+is the cost of a 10-scenario sweep from scratch, which a long sweep amortises further.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ import json
 import os
 import tempfile
 import time
+from contextlib import ExitStack
 from pathlib import Path
 
 import numpy as np
@@ -47,6 +50,9 @@ JOBS = (1, 2)
 ROUNDS = 3
 BASELINE = "naive"
 TARGETS_CORE_S = {"bireach": 0.25, "bireach-plus": 0.25}
+# the paper-scale issue's targets: core-s per simulation over naive's, in the same round
+TARGETS_VS_NAIVE = {"bireach": 1.8, "bireach-plus": 3.5, "leading-edge": 2.0,
+                    "occluded-particles": 4.0}
 
 
 def bench_networks(tmp: Path, root: Path = Path("networks")) -> list[NetworkRef]:
@@ -82,25 +88,17 @@ def run_bench(config: Config, planners: list[str] | None = None,
         nets = bench_networks(tmp_path, root)
         for rnd in range(rounds):
             k = rnd % len(timed)
-            for planner in timed[k:] + timed[:k]:
-                for jobs in jobs_list:
-                    # fresh workers for every measurement: no cache of an earlier one helps
-                    with LocalExecutor(config, jobs) as ex:
-                        ex.warm_up([str(n.path) for n in nets])
-                        out = tmp_path / f"jobs{jobs}-round{rnd}-{planner}"
-                        t0 = time.perf_counter()
-                        res = run_sweep(nets, [planner], scenarios, ROOT_SEED, out, config,
-                                        executor=ex, progress=False)
-                        wall = time.perf_counter() - t0
-                    sims = res.sims.get(planner, 0)
-                    per.setdefault((planner, jobs), []).append({
-                        "sims": sims, "wall_s": wall,
-                        "core_s": res.cpu_s.get(planner, 0.0), "errors": res.errors})
+            order = timed[k:] + timed[:k]
+            for jobs in jobs_list:
+                for planner, run in _interleaved(config, order, jobs, nets, scenarios,
+                                                 tmp_path / f"jobs{jobs}-round{rnd}").items():
+                    per.setdefault((planner, jobs), []).append(run)
     records = []
     for planner in timed:
         for jobs in jobs_list:
             runs = per[(planner, jobs)]
             core, base_core = _core_per_sim(runs), _core_per_sim(per[(BASELINE, jobs)])
+            ratios = [c / b if b > 0 else np.nan for c, b in zip(core, base_core, strict=True)]
             sims = runs[0]["sims"]
             records.append({
                 "planner": planner, "jobs": jobs, "sims": sims, "rounds": rounds,
@@ -108,11 +106,12 @@ def run_bench(config: Config, planners: list[str] | None = None,
                 "sims_per_s": _median([r["sims"] / r["wall_s"] for r in runs
                                        if r["wall_s"] > 0], 4),
                 "core_s_per_sim": _median(core, 4),
-                "core_s_vs_naive": _median([c / b for c, b in zip(core, base_core, strict=True)
-                                            if b > 0], 3),
+                "core_s_vs_naive": _median(ratios, 3),
                 "wall_core_s_per_sim": _median([r["wall_s"] * jobs / r["sims"] for r in runs
                                                 if r["sims"]], 4),
                 "rounds_core_s_per_sim": [None if np.isnan(c) else round(c, 4) for c in core],
+                "rounds_core_s_vs_naive": [None if np.isnan(q) else round(q, 3)
+                                           for q in ratios],
                 "errors": sum(r["errors"] for r in runs),
             })
     base = {r["planner"]: r for r in records if r["jobs"] == jobs_list[0]}
@@ -121,6 +120,31 @@ def run_bench(config: Config, planners: list[str] | None = None,
         if r["jobs"] != jobs_list[0] and b and b["sims_per_s"] and r["sims_per_s"]:
             r[f"speedup_vs_jobs_{jobs_list[0]}"] = round(r["sims_per_s"] / b["sims_per_s"], 3)
     return records, [n.name for n in nets]
+
+
+def _interleaved(config: Config, planners: list[str], jobs: int, nets: list[NetworkRef],
+                 scenarios: int, out: Path) -> dict[str, dict]:
+    """One round at one job count: every planner's sweep of ``nets`` through its own fresh
+    workers (started and warmed up before any clock runs; so no planner finds another's
+    per-route caches), network by network in turn, so that every planner and naive are timed
+    within seconds of each other and a slow spell of the machine falls on all of them."""
+    runs = {p: {"sims": 0, "wall_s": 0.0, "core_s": 0.0, "errors": 0} for p in planners}
+    with ExitStack() as stack:
+        pools = {}
+        for p in planners:
+            pools[p] = stack.enter_context(LocalExecutor(config, jobs))
+            pools[p].warm_up([str(n.path) for n in nets])
+        for net in nets:
+            for p in planners:
+                t0 = time.perf_counter()
+                res = run_sweep([net], [p], scenarios, ROOT_SEED, out / p / net.name, config,
+                                executor=pools[p], progress=False)
+                run = runs[p]
+                run["wall_s"] += time.perf_counter() - t0
+                run["sims"] += res.sims.get(p, 0)
+                run["core_s"] += res.cpu_s.get(p, 0.0)
+                run["errors"] += res.errors
+    return runs
 
 
 def _core_per_sim(runs: list[dict]) -> list[float]:
@@ -182,6 +206,13 @@ def format_bench(records: list[dict], networks: list[str], scenarios: int = SCEN
             lines.append(f"target: {p} <= {target} core-s/sim at j={jobs_list[0]}: "
                          f"{r['core_s_per_sim']:.3f} ({ok}; rounds {each}; "
                          f"{_num(r.get('core_s_vs_naive'), 2)} x naive)")
+    for p, target in TARGETS_VS_NAIVE.items():
+        r = by.get((p, jobs_list[0]))
+        if r and r["core_s_vs_naive"] is not None:
+            ok = "meets" if r["core_s_vs_naive"] <= target else "MISSES"
+            each = ", ".join(_num(q, 2) for q in r["rounds_core_s_vs_naive"])
+            lines.append(f"target: {p} <= {target} x naive at j={jobs_list[0]}: "
+                         f"{r['core_s_vs_naive']:.2f} ({ok}; rounds {each})")
     errs = sum(r["errors"] for r in records)
     if errs:
         lines.append(f"warning: {errs} runs ended in 'error'")
