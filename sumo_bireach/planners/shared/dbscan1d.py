@@ -272,29 +272,39 @@ def neighbour_ranges(x, eps):
 
 
 @numba.njit(cache=True)
-def ascending_labels(x, eps, min_count):
-    """Labels of ascending ``x`` (see :func:`_dbscan_ascending`), core points having at least
-    ``min_count`` neighbours (themselves included)."""
-    lo, hi = neighbour_ranges(x, eps)
-    n = x.shape[0]
-    labels = np.full(n, -1, np.intp)
-    label = -1
-    end = 0  # where the previous cluster's span ends
+def _cluster_spans(lo, hi, min_count):
+    """The clusters of ascending points with neighbours lo[k] .. hi[k] - 1, left to right:
+    consecutive core points c < c' (at least ``min_count`` neighbours) are in one cluster iff
+    hi[c] > c'. Returns each cluster's first core position and one past its last core point's
+    last neighbour (each (n,), the first ``n_cl`` entries used) and ``n_cl``."""
+    n = lo.shape[0]
+    c_first = np.empty(n, np.int64)
+    c_stop = np.empty(n, np.int64)
+    n_cl = 0
     prev = -1  # the last core point met
-    lo_first = 0  # the first neighbour of the current cluster's first core point
     for c in range(n):
         if hi[c] - lo[c] < min_count:
             continue
         if prev < 0 or hi[prev] <= c:  # not a neighbour of the last core: a new cluster
-            if prev >= 0:
-                stop = hi[prev]
-                labels[max(lo_first, end) : stop] = label
-                end = stop
-            label += 1
-            lo_first = lo[c]
+            c_first[n_cl] = c
+            n_cl += 1
+        c_stop[n_cl - 1] = hi[c]
         prev = c
-    if prev >= 0:
-        labels[max(lo_first, end) : hi[prev]] = label
+    return c_first, c_stop, n_cl
+
+
+@numba.njit(cache=True)
+def ascending_labels(x, eps, min_count):
+    """Labels of ascending ``x`` (see :func:`_dbscan_ascending`), core points having at least
+    ``min_count`` neighbours (themselves included): the clusters numbered left to right, a
+    border point between two in the left (smaller) one."""
+    lo, hi = neighbour_ranges(x, eps)
+    c_first, c_stop, n_cl = _cluster_spans(lo, hi, min_count)
+    labels = np.full(x.shape[0], -1, np.intp)
+    end = 0  # where the previous cluster's span ends
+    for k in range(n_cl):
+        labels[max(lo[c_first[k]], end) : c_stop[k]] = k
+        end = c_stop[k]
     return labels
 
 
@@ -341,32 +351,25 @@ def _dbscan_sorted(x: np.ndarray, eps: float, min_samples: float) -> np.ndarray:
 @numba.njit(cache=True)
 def sorted_labels(xs, order, eps, min_count):
     """Labels of ``x`` with ``xs = x[order]`` ascending, core points having at least
-    ``min_count`` neighbours: the clusters of the sorted copy left to right (consecutive core
-    points c < c' are in one cluster iff hi[c] > c'), numbered by the smallest original index
-    of a core point in each; a border point between two clusters in the smaller label."""
+    ``min_count`` neighbours: the clusters of the sorted copy (:func:`_cluster_spans`),
+    numbered by the smallest original index of a core point in each; a border point between
+    two clusters in the smaller label."""
     n = xs.shape[0]
     labels = np.full(n, -1, np.intp)
     lo, hi = neighbour_ranges(xs, eps)
-    c_first = np.empty(n, np.int64)  # per cluster, its first core position
-    c_stop = np.empty(n, np.int64)  # one past its last core point's last neighbour
-    c_index = np.empty(n, np.int64)  # the smallest index of a core point in it
-    n_cl = 0
-    prev = -1
-    for c in range(n):
-        if hi[c] - lo[c] < min_count:
-            continue
-        if prev < 0 or hi[prev] <= c:
-            c_first[n_cl] = c
-            c_index[n_cl] = order[c]
-            n_cl += 1
-        else:
-            c_index[n_cl - 1] = min(c_index[n_cl - 1], order[c])
-        c_stop[n_cl - 1] = hi[c]
-        prev = c
+    c_first, c_stop, n_cl = _cluster_spans(lo, hi, min_count)
     if n_cl == 0:
         return labels
+    c_index = np.empty(n_cl, np.int64)  # the smallest index of a core point in each
+    for k in range(n_cl):
+        c_end = c_first[k + 1] if k + 1 < n_cl else n
+        smallest = order[c_first[k]]
+        for c in range(c_first[k] + 1, c_end):
+            if hi[c] - lo[c] >= min_count:
+                smallest = min(smallest, order[c])
+        c_index[k] = smallest
     number = np.empty(n_cl, np.intp)
-    number[np.argsort(c_index[:n_cl])] = np.arange(n_cl)
+    number[np.argsort(c_index)] = np.arange(n_cl)
     end = 0
     prev_label = -1
     for k in range(n_cl):
