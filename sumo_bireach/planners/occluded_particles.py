@@ -376,10 +376,10 @@ class OccludedParticlesPlanner(Planner):
                 w_s = np.where(hit > 0, 0.0, w_s)
 
         w_d = desired_weight(a, u_d, bcfg.sigma_u_mps2)
-        _, counts = weigh_and_resample(rng, w_s, w_d, bcfg.epsilon, n)
+        risk = float(1.0 - w_s.min())
+        _, counts = weigh_and_resample(rng, w_s, w_d, bcfg.epsilon, risk, n)
         actions = a.repeat(counts)
         self._prev_actions = actions
-        risk = float(1.0 - w_s.min())
         accel, _ = select_action(actions, bcfg.dbscan_eps_mps2, bcfg.dbscan_min_fraction,
                                  bcfg.clusterer, risk > 0.0, u_d, a_min)
         explain = LazyExplain(

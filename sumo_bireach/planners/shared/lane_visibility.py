@@ -132,7 +132,6 @@ class _EdgeWindows:
     k_end: np.ndarray  # (W,) one past its last cell
     s_before: np.ndarray  # (W,) m
     first: np.ndarray  # (W,) start of each window in pts
-    nonempty: np.ndarray  # (W,) bool
     ds: float
 
     def edges(self, vis: Visibility) -> list[float]:
@@ -183,7 +182,7 @@ def _windows(movements: tuple[Movement, ...], s_before: tuple[float, ...], reach
     n = k_end - k_start
     first = np.concatenate([[0], np.cumsum(n)[:-1]]).astype(np.int64)
     allpts = np.concatenate(pts) if pts else np.zeros((0, 2))
-    out = _EdgeWindows(allpts, k_start, k_end, np.array(s_before, dtype=float), first, n > 0, ds)
-    for arr in (out.pts, out.k_start, out.k_end, out.s_before, out.first, out.nonempty):
+    out = _EdgeWindows(allpts, k_start, k_end, np.array(s_before, dtype=float), first, ds)
+    for arr in (out.pts, out.k_start, out.k_end, out.s_before, out.first):
         arr.flags.writeable = False
     return out

@@ -301,9 +301,9 @@ def _resample_counts(w_s, w_d, eps, risk_term, u, n):
 
 
 def weigh_and_resample(rng: np.random.Generator, w_s: np.ndarray, w_d: np.ndarray, eps: float,
-                       n: int) -> tuple[np.ndarray, np.ndarray]:
+                       risk: float, n: int) -> tuple[np.ndarray, np.ndarray]:
     """:func:`combined_weight` and :func:`resample` (its one uniform draw from ``rng``) in one
-    compiled loop that gives the same numbers.
+    compiled loop that gives the same numbers; ``risk`` is 1 − min w_s, as the caller has it.
 
     Returns:
         (the weights w (M,), how many of the n resampled particles are copies of each (M,));
@@ -312,7 +312,6 @@ def weigh_and_resample(rng: np.random.Generator, w_s: np.ndarray, w_d: np.ndarra
     w_s = np.asarray(w_s, dtype=float)
     if len(w_s) == 0:
         raise ValueError("cannot resample from zero particles")
-    risk = 1.0 - float(w_s.min())
     return _resample_counts(w_s, np.asarray(w_d, dtype=float), float(eps), (1.0 - eps) * risk,
                             rng.random(), int(n))
 
