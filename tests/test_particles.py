@@ -16,6 +16,7 @@ from sumo_bireach.planners.shared.particles import (
     resample_select,
     sample_actions,
     select_action,
+    weigh_and_resample,
 )
 
 pytestmark = pytest.mark.unit
@@ -286,6 +287,39 @@ def test_resample_select_equals_the_numpy_chain_bit_for_bit(case):
                               u_d, A_MIN)
         assert _same(got[0], want[0]) and _same(got[1], want[1])
         assert _same(got[2], want[2]) and got[3] == want[3]
+
+
+@pytest.mark.parametrize("case", ["no risk", "risk", "concentrated", "all zero", "nan and negative",
+                                  "fewer than n"])
+def test_weigh_and_resample_equals_combined_weight_and_resample(case):
+    """occluded-particles' compiled weighing and resampling gives combined_weight's weights
+    and resample's indices (as copies per particle) bit for bit, and takes the same one draw
+    from the generator."""
+    rng = np.random.default_rng(12)
+    for _ in range(10):
+        m = 2000 if case != "fewer than n" else int(rng.integers(20, 1500))
+        n = 2000
+        a = rng.uniform(A_MIN, A_MAX, m)
+        w_s = np.ones(m)
+        if case in ("risk", "nan and negative"):
+            w_s = np.where(rng.random(m) < 0.4, rng.random(m), 1.0)
+        if case == "concentrated":
+            w_s = np.where(np.abs(a + 2.0) < 0.3, 1.0, 1e-9 * rng.random(m))
+        if case == "all zero":
+            w_s = np.zeros(m)
+        w_d = desired_weight(a, float(rng.uniform(-2.0, 1.0)), 0.5)
+        if case == "nan and negative":
+            w_d[rng.integers(0, m, 5)] = np.nan
+            w_s[rng.integers(0, m, 5)] = -0.5
+        seed = int(rng.integers(1 << 30))
+        want_rng, got_rng = np.random.default_rng(seed), np.random.default_rng(seed)
+        with np.errstate(invalid="ignore"):
+            want_w = combined_weight(w_s, w_d, 1e-3)
+            want_idx = resample(want_rng, want_w, n)
+        got_w, counts = weigh_and_resample(got_rng, w_s, w_d, 1e-3, 1.0 - float(w_s.min()), n)
+        assert _same(got_w, want_w)
+        assert np.array_equal(np.arange(m).repeat(counts), want_idx)
+        assert got_rng.random() == want_rng.random()  # the same draws taken
 
 
 @pytest.mark.parametrize("kind", range(4))
