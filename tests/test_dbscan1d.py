@@ -504,6 +504,52 @@ def test_ascending_fast_path_on_bireach_input():
 
 
 @pytest.mark.unit
+def test_within_bound_is_the_largest_passing_difference():
+    from sumo_bireach.planners.shared.dbscan1d import within_bound
+
+    rng = np.random.default_rng(5)
+    eps = np.r_[0.2, 0.1, 1.0, 3.0, 1e-160, 1e-170, 1e-200, 5e-324, 1e150, 1.3e154,
+                rng.uniform(0.0, 2.0, 300), 10.0 ** rng.uniform(-300, 300, 300)]
+    for e in eps:
+        r2 = e * e
+        d = within_bound(r2)
+        if r2 == np.inf:
+            assert d == np.inf, e
+            continue
+        assert d * d <= r2 and not np.nextafter(d, np.inf) ** 2 <= r2, e
+    assert within_bound(0.0) > 0.0  # squares of tiny differences underflow to 0
+    assert within_bound(np.inf) == np.inf  # 1e200**2 overflows: every difference passes
+
+
+@pytest.mark.unit
+def test_neighbour_ranges_match_the_pairwise_definition():
+    from sumo_bireach.planners.shared.dbscan1d import neighbour_ranges
+
+    rng = np.random.default_rng(6)
+    cases = [
+        (np.array([0.0, 0.2, 0.4, 0.6, 0.8, 1.0]), 0.2),  # ties at exactly eps, both ways
+        (np.array([0.1, 0.3, 0.3, 0.5]), 0.2),
+        (np.sort(rng.choice(np.arange(40) * 0.1, 300)), 0.2),  # duplicates and ties
+        (np.sort(rng.normal(0.0, 1.0, 1000)), 0.2),
+        (np.sort(rng.uniform(0.0, 1.0, 200)) * 1e15, 0.2),  # eps below an ulp
+        (np.sort(rng.uniform(-1.0, 1.0, 200)) * 1e-158, 1e-160),  # eps**2 subnormal
+        (np.sort(rng.uniform(-1.0, 1.0, 200)) * 1e-300, 1e-200),  # eps**2 is 0
+        (np.array([-1e308, -1.0, 0.0, 1e308]), 1e200),  # eps**2 and differences overflow
+        (np.array([-1e308, 1e308]), 1e154),
+        (np.array([-0.0, 0.0, -0.0, 0.5]), 0.5),
+        (np.array([3.0]), 0.2),
+        (np.zeros(0), 0.2),
+    ]
+    for x, eps in cases:
+        lo, hi = neighbour_ranges(x, eps)
+        with np.errstate(over="ignore", invalid="ignore"):
+            near = (x[None, :] - x[:, None]) ** 2 <= eps * eps  # near[k, j]
+        for k in range(len(x)):
+            j = np.flatnonzero(near[k])
+            assert lo[k] == j[0] and hi[k] == j[-1] + 1 and len(j) == hi[k] - lo[k], (eps, k)
+
+
+@pytest.mark.unit
 def test_ascending_fast_path_edge_cases():
     rng = np.random.default_rng(21)
     # one cluster, everything core; and min_samples above the largest count: all noise

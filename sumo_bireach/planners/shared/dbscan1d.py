@@ -51,8 +51,9 @@ pairwise-distances-reduction RadiusNeighbors), and how it is reproduced here
 
 * Ascending, unweighted input with n >= 12 (what bireach passes, once per step) takes a
   shorter route (``_dbscan_ascending``): one compiled pass (numba) finds every range with
-  two pointers, making sklearn's test itself at each step of a pointer, so ties at exactly
-  ``eps`` come out as in sklearn; clusters are then contiguous spans.
+  two pointers, making sklearn's test at each step of a pointer (as the equivalent
+  comparison of the difference with the largest float whose square passes), so ties at
+  exactly ``eps`` come out as in sklearn; clusters are then contiguous spans.
 
 * Unweighted input in any order with n >= 12 (occluded-particles' resampled actions) is
   sorted and takes the same ranges (``_dbscan_sorted``); its clusters are then renumbered
@@ -74,7 +75,7 @@ import numba
 import numpy as np
 
 __all__ = ["ascending_labels", "dbscan_1d", "dbscan_1d_sklearn", "min_core_count",
-           "neighbour_ranges", "sorted_labels"]
+           "neighbour_ranges", "sorted_labels", "within_bound"]
 
 # sklearn's NearestNeighbors(algorithm="auto") uses brute force iff n_neighbors (5) >= n // 2.
 _BRUTE_MAX_N = 11
@@ -240,35 +241,73 @@ def _fix_upper_bounds(u: np.ndarray, hi: np.ndarray, r2: float, sub: np.ndarray)
 
 
 @numba.njit(cache=True)
+def within_bound(r2):
+    """The largest float64 d >= 0 with ``d * d <= r2`` (r2 >= 0; +inf when r2 is): squaring
+    rounds monotonically, so for d >= 0 the test ``d * d <= r2`` is ``d <= within_bound(r2)``.
+    Found by bisection over the bit patterns, which order the non-negative floats."""
+    if np.inf * np.inf <= r2:
+        return np.inf
+    bits = np.zeros(1, np.int64)
+    value = bits.view(np.float64)
+    lo = np.int64(0)  # 0.0: 0 <= r2
+    hi = np.int64(0x7FF0000000000000)  # +inf: inf > r2
+    while hi - lo > 1:
+        bits[0] = lo + (hi - lo) // 2
+        d = value[0]
+        if d * d <= r2:
+            lo = bits[0]
+        else:
+            hi = bits[0]
+    bits[0] = lo
+    return value[0]
+
+
+@numba.njit(cache=True)
 def neighbour_ranges(x, eps):
-    """Per point k of ascending ``x``, its neighbours lo[k] .. hi[k] - 1: the j with
+    """Per point k of ascending, finite ``x``, its neighbours lo[k] .. hi[k] - 1: the j with
     ``(x_j - x_k)**2 <= eps**2`` in float64, sklearn's KD-tree test, made as written.
 
     The test is symmetric (fl(a - b) = -fl(b - a)) and monotone in x_j on either side of x_k
     (rounding is monotone), so a neighbourhood is a contiguous range and both of its ends
-    only move right as k does: two pointers, each test made once per step of a pointer.
+    only move right as k does: two pointers. For d = fl(x_j - x_k) >= 0 the test is
+    ``d <= within_bound(eps**2)``, so each step of a pointer is one subtraction and one
+    comparison, and the pointers advance without branching (the flag is added); the two
+    pointers' steps are interleaved, as they do not depend on each other.
     """
     n = x.shape[0]
-    r2 = eps * eps
-    lo = np.empty(n, np.intp)
-    hi = np.empty(n, np.intp)
-    h = 0
-    first = 0
-    for k in range(n):
-        h = max(h, k + 1)  # x_k is its own neighbour, and so is every x_j it passed before
-        while h < n:
-            d = x[h] - x[k]
-            if not d * d <= r2:
-                break
-            h += 1
-        hi[k] = h
-        while True:  # ends at first = k at the latest (d = 0)
-            d = x[k] - x[first]
-            if d * d <= r2:
-                break
-            first += 1
-        lo[k] = first
-    return lo, hi
+    lo = np.empty(n + 1, np.intp)  # one slack entry each: the loops write before they test
+    hi = np.empty(n + 1, np.intp)
+    bound = within_bound(eps * eps)
+    if bound == np.inf:  # every difference passes, even one that overflows
+        lo[:] = 0
+        hi[:] = n
+        return lo[:n], hi[:n]
+    xp = np.empty(n + 1)
+    xp[:n] = x
+    xp[n] = np.inf  # past the end: never a neighbour, so h stops at n
+    h = k_h = first = k_lo = 0
+    # hi[k]: h moves on while x_h is a neighbour of x_k (x_k is its own, so h > k when k moves
+    # on); lo[k]: first moves on while x_first is not (x_k is, so first <= k)
+    while k_h < n and k_lo < n:
+        step = xp[h] - xp[k_h] <= bound
+        hi[k_h] = h
+        h += step
+        k_h += 1 - step
+        step = xp[k_lo] - xp[first] > bound
+        lo[k_lo] = first
+        first += step
+        k_lo += 1 - step
+    while k_h < n:
+        step = xp[h] - xp[k_h] <= bound
+        hi[k_h] = h
+        h += step
+        k_h += 1 - step
+    while k_lo < n:
+        step = xp[k_lo] - xp[first] > bound
+        lo[k_lo] = first
+        first += step
+        k_lo += 1 - step
+    return lo[:n], hi[:n]
 
 
 @numba.njit(cache=True)
