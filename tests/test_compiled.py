@@ -19,6 +19,7 @@ PKG = Path(sumo_bireach.__file__).parent
 # every module with compiled loops, and the loops the package calls from Python
 COMPILED = {
     "sumo_bireach.geometry.visibility": ("_star", "_visible"),  # (_np_min is compiled into it)
+    "sumo_bireach.geometry.footprint": (),  # (rect_pair_overlaps: compiled into _overlap_hull)
     "sumo_bireach.planners.shared.reachability": ("_pairs", "_visible_fraction",
                                                   "_zone_weights", "_particle_states",
                                                   "_on_boxes"),
@@ -31,6 +32,7 @@ COMPILED = {
     "sumo_bireach.planners.shared.gates": ("_clear",),
     "sumo_bireach.planners.shared.lane_visibility": ("_window_edges",),
     "sumo_bireach.planners.leading_edge": ("_plan_positions",),
+    "sumo_bireach.planners.shared.overlap": ("_overlap_hull",),
 }
 
 # In a fresh process: warm up, count each loop's compiled signatures, run every built-in

@@ -51,3 +51,36 @@ def test_corners_are_counter_clockwise_from_rear_right():
     np.testing.assert_array_equal(c, [[-1.0, 1.0], [3.0, 1.0], [3.0, 3.0], [-1.0, 3.0]])
     with pytest.raises(ValueError, match="center_xy"):
         rectangle_corners(np.array([1.0, 2.0, 3.0]), 0.0, 4.0, 2.0)
+
+
+def test_the_compiled_pair_test_equals_the_array_test_on_every_pair():
+    from sumo_bireach.geometry.footprint import rect_pair_overlaps, rect_pairs_overlap
+
+    rng = np.random.default_rng(4)
+    k = 20000
+    ca, hb = rng.uniform(-4, 4, (k, 2)), rng.uniform(-4, 4, k)
+    ha = rng.uniform(-4, 4, k)
+    ha[::9] = rng.choice([0.0, np.pi / 2, np.pi, -np.pi / 2], len(ha[::9]))
+    hb[::7] = ha[::7]  # parallel pairs
+    la, lb = rng.uniform(1, 6, k), rng.uniform(1, 6, k)
+    wa, wb = rng.uniform(0.5, 3, k), rng.uniform(0.5, 3, k)
+    # offsets spread around the touching distance along each axis, to within the tolerance
+    direction = rng.uniform(-np.pi, np.pi, k)
+    touch = 0.5 * (np.hypot(la, wa) + np.hypot(lb, wb)) * rng.uniform(0.2, 1.1, k)
+    cb = ca + touch[:, None] * np.stack([np.cos(direction), np.sin(direction)], axis=1)
+    cb[::5] = ca[::5] + np.stack([0.5 * (la + lb)[::5] + rng.choice([-1e-9, 0.0, 1e-9, 2e-9],
+                                                                    len(cb[::5])),
+                                  np.zeros(len(cb[::5]))], axis=1)
+    ha[::5] = hb[::5] = 0.0  # end to end along x, within a hair of touching
+    tie = np.arange(3, k, 10)  # and exactly at the tolerance: the test's own sum
+    ca[tie], ha[tie], hb[tie] = 0.0, 0.0, 0.0
+    cb[tie, 0] = (0.5 * la[tie] + 0.5 * lb[tie] * 1.0 + 0.5 * wb[tie] * 0.0) - 1e-9
+    cb[tie, 1] = 0.0
+    want = rect_pairs_overlap(ca, ha, la, wa, cb, hb, lb, wb)
+    d = cb - ca
+    got = np.array([rect_pair_overlaps(d[i, 0], d[i, 1], np.cos(ha[i]), np.sin(ha[i]),
+                                       np.cos(hb[i]), np.sin(hb[i]), 0.5 * la[i], 0.5 * wa[i],
+                                       0.5 * lb[i], 0.5 * wb[i]) for i in range(k)])
+    assert 0.2 < want.mean() < 0.8 and want[::5].any() and not want[::5].all()
+    assert not want[tie].any()  # touching within the tolerance is not overlap
+    np.testing.assert_array_equal(got, want)

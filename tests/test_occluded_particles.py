@@ -128,6 +128,46 @@ def test_overlap_tables_never_miss_an_overlap_of_the_footprints(rm, cfg):
         assert np.mean(~near[flagged]) < 0.02
 
 
+@pytest.mark.unit
+@pytest.mark.parametrize("sumo_pose", [True, False])
+def test_overlap_tables_equal_their_array_formulation(sumo_pose):
+    """The compiled hull of overlapping positions against the array code it replaced:
+    rect_pairs_overlap on every pair within reach and np.minimum.at / np.maximum.at."""
+    from sumo_bireach.geometry.footprint import rect_pairs_overlap
+    from sumo_bireach.planners.shared.overlap import _CURVE_PAD_M, _poses
+
+    le, we, lo, wo = 4.5, 1.8, 4.8, 2.0
+    for net in ("synthetic", "austin-152388954", "austin-152393442"):
+        rm = load_roadmap(SYNTHETIC.parent / net)
+        for route in rm.movements.values():
+            for margin in (0.0, 0.5):
+                lo_m, wo_m = lo + 2.0 * margin, wo + 2.0 * margin
+                reach = 0.5 * (np.hypot(le + GRID_M, we + _CURVE_PAD_M)
+                               + np.hypot(lo_m + GRID_M, wo_m + _CURVE_PAD_M))
+                for tab in overlap_tables(rm, route, le, we, lo, wo, margin, sumo_pose):
+                    z = tab.zone
+                    s_e = tab.ego_s0 + GRID_M * np.arange(len(tab.lo) + 1)
+                    s_o = np.arange(max(z.other_s_in - reach, 0.0),
+                                    min(z.other_s_out + reach, z.other.length) + GRID_M, GRID_M)
+                    (e_xy, e_hd), (o_xy, o_hd) = (_poses(route, s_e, le, sumo_pose),
+                                                  _poses(z.other, s_o, lo, sumo_pose))
+                    d2 = (np.sum(e_xy * e_xy, axis=1)[:, None]
+                          + np.sum(o_xy * o_xy, axis=1)[None, :] - 2.0 * e_xy @ o_xy.T)
+                    i, j = np.nonzero(d2 < reach * reach)
+                    hit = rect_pairs_overlap(e_xy[i], e_hd[i], le + GRID_M, we + _CURVE_PAD_M,
+                                             o_xy[j], o_hd[j], lo_m + GRID_M,
+                                             wo_m + _CURVE_PAD_M)
+                    lo_k = np.full(len(s_e), np.inf)
+                    hi_k = np.full(len(s_e), -np.inf)
+                    np.minimum.at(lo_k, i[hit], s_o[j[hit]])
+                    np.maximum.at(hi_k, i[hit], s_o[j[hit]])
+                    want_lo = np.minimum(lo_k[:-1], lo_k[1:]) - GRID_M
+                    want_hi = np.maximum(hi_k[:-1], hi_k[1:]) + GRID_M
+                    assert hit.any()
+                    assert tab.lo.tobytes() == want_lo.tobytes(), (net, route.movement_id)
+                    assert tab.hi.tobytes() == want_hi.tobytes(), (net, route.movement_id)
+
+
 def _direct_counts(tab, s_e, tau, s_o, v_o):
     """The count written out: every particle (row) against every other at every time."""
     lo, hi = tab.lookup(s_e)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -167,3 +168,16 @@ def rect_pairs_overlap(center_a: np.ndarray, heading_a: np.ndarray, length_a: Ar
     sep |= np.abs(dx * cb + dy * sb) >= lb + la * c + wa * s - _OVERLAP_TOL_M  # along u_b
     sep |= np.abs(-dx * sb + dy * cb) >= wb + la * s + wa * c - _OVERLAP_TOL_M  # along v_b
     return ~sep
+
+
+@numba.njit(cache=True)
+def rect_pair_overlaps(dx, dy, ca, sa, cb, sb, la, wa, lb, wb):
+    """:func:`rect_pairs_overlap` for one pair, compiled (numba compiles without fast-math, so
+    these are the same operations in the same order, and the same bits): the centre offset
+    (dx, dy) = b - a, the cosines and sines of both headings, the half lengths and widths."""
+    c = abs(ca * cb + sa * sb)
+    s = abs(sa * cb - ca * sb)
+    return not (abs(dx * ca + dy * sa) >= la + lb * c + wb * s - _OVERLAP_TOL_M
+                or abs(-dx * sa + dy * ca) >= wa + lb * s + wb * c - _OVERLAP_TOL_M
+                or abs(dx * cb + dy * sb) >= lb + la * c + wa * s - _OVERLAP_TOL_M
+                or abs(-dx * sb + dy * cb) >= wb + la * s + wa * c - _OVERLAP_TOL_M)

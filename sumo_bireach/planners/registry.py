@@ -33,10 +33,10 @@ def warm_up_compiled() -> None:
     few tenths of a second, or compiled (some seconds) the first time on a machine."""
     from ..geometry import visibility
     from . import leading_edge, occluded_particles
-    from .shared import dbscan1d, gates, lane_visibility, particles, reachability
+    from .shared import dbscan1d, gates, lane_visibility, overlap, particles, reachability
 
     for module in (visibility, reachability, particles, dbscan1d, occluded_particles, gates,
-                   lane_visibility, leading_edge):
+                   lane_visibility, leading_edge, overlap):
         module.warm_up()
 
 

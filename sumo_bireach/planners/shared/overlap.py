@@ -8,10 +8,11 @@ from __future__ import annotations
 import functools
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from ...caches import cache
-from ...geometry.footprint import rect_pairs_overlap
+from ...geometry.footprint import rect_pair_overlaps
 from ...network import Movement, RoadMap
 from .conflicts import GRID_M, ConflictZone, zones_for_route
 
@@ -113,16 +114,12 @@ def _tables(rm: RoadMap, route_id: str, le: float, we: float, lo: float, wo: flo
                                       _poses(z.other, s_o, lo, sumo_pose))
         d2 = (np.sum(e_xy * e_xy, axis=1)[:, None] + np.sum(o_xy * o_xy, axis=1)[None, :]
               - 2.0 * e_xy @ o_xy.T)
-        i, j = np.nonzero(d2 < reach * reach)
-        lo_k = np.full(len(s_e), np.inf)
-        hi_k = np.full(len(s_e), -np.inf)
-        if len(i):
-            # both footprints grown by half a grid cell at either end (and a little sideways for
-            # curved paths): any overlap between grid points shows at the nearest grid points
-            hit = rect_pairs_overlap(e_xy[i], e_hd[i], le + GRID_M, we + _CURVE_PAD_M,
-                                     o_xy[j], o_hd[j], lo_m + GRID_M, wo_m + _CURVE_PAD_M)
-            np.minimum.at(lo_k, i[hit], s_o[j[hit]])
-            np.maximum.at(hi_k, i[hit], s_o[j[hit]])
+        # both footprints grown by half a grid cell at either end (and a little sideways for
+        # curved paths): any overlap between grid points shows at the nearest grid points
+        lo_k, hi_k = _overlap_hull(d2, reach * reach, e_xy, np.cos(e_hd), np.sin(e_hd), o_xy,
+                                   np.cos(o_hd), np.sin(o_hd), s_o,
+                                   0.5 * (le + GRID_M), 0.5 * (we + _CURVE_PAD_M),
+                                   0.5 * (lo_m + GRID_M), 0.5 * (wo_m + _CURVE_PAD_M))
         lo_u = np.minimum(lo_k[:-1], lo_k[1:]) - GRID_M
         hi_u = np.maximum(hi_k[:-1], hi_k[1:]) + GRID_M
         for arr in (lo_u, hi_u):
@@ -130,3 +127,29 @@ def _tables(rm: RoadMap, route_id: str, le: float, we: float, lo: float, wo: flo
         out.append(OverlapTable(z, float(s_e[0]), lo_u, hi_u))
     return tuple(out)
 
+
+@numba.njit(cache=True)
+def _overlap_hull(d2, reach2, e_xy, e_cos, e_sin, o_xy, o_cos, o_sin, s_o, la, wa, lb, wb):
+    """Per ego grid point i, the least and greatest s_o[j] whose footprint overlaps the ego's
+    (+inf and -inf if none), over the pairs with ``d2[i, j] < reach2`` (the squared centre
+    distances): the rectangle test of :func:`rect_pair_overlaps` with the half sizes
+    la, wa (ego) and lb, wb (other)."""
+    n_e, n_o = d2.shape
+    lo = np.full(n_e, np.inf)
+    hi = np.full(n_e, -np.inf)
+    for i in range(n_e):
+        ex, ey, ca, sa = e_xy[i, 0], e_xy[i, 1], e_cos[i], e_sin[i]
+        for j in range(n_o):
+            if d2[i, j] < reach2 and rect_pair_overlaps(o_xy[j, 0] - ex, o_xy[j, 1] - ey, ca,
+                                                        sa, o_cos[j], o_sin[j], la, wa, lb,
+                                                        wb):
+                lo[i] = min(lo[i], s_o[j])
+                hi[i] = max(hi[i], s_o[j])
+    return lo, hi
+
+
+def warm_up() -> None:
+    """Load (or, the first time on a machine, compile) the compiled loop with the argument
+    types the tables pass."""
+    one, xy = np.ones(1), np.zeros((1, 2))
+    _overlap_hull(np.zeros((1, 1)), 1.0, xy, one, one, xy, one, one, one, 1.0, 1.0, 1.0, 1.0)
