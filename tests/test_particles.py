@@ -323,6 +323,60 @@ def test_weigh_and_resample_equals_combined_weight_and_resample(case):
 
 
 @pytest.mark.parametrize("kind", range(4))
+def test_select_command_is_select_actions_command(kind):
+    """occluded-particles' selection without labels (numpy's sort, clusters as spans of values,
+    means summed in index order) gives select_action's command bit for bit: on the inputs of
+    the test below, on clusters sharing a border point (where it defers to select_action) and
+    where it must decide itself most of the time."""
+    from sumo_bireach.planners.shared.particles import _command_of_sorted, select_command
+
+    rng = np.random.default_rng(20 + kind)
+    decided = 0
+    for case in range(40):
+        m = int(rng.integers(12, 2000))
+        a = _random_actions(rng, kind, m)
+        if rng.random() < 0.3:
+            a = rng.choice(a[: max(1, m // 20)], m)
+        w = rng.random(m) ** float(rng.choice([1.0, 8.0, 40.0]))
+        actions = a[resample(rng, w, m)]
+        if rng.random() < 0.5:
+            actions = rng.permutation(actions)
+        eps = float(rng.choice([0.05, 0.2, 0.5]))
+        min_fraction = float(rng.choice([0.01, 0.05, 0.2, 1.5]))
+        any_risk = bool(rng.random() < 0.5)
+        want = select_action(actions, eps, min_fraction, Clusterer.FAST, any_risk, -0.3, A_MIN)
+        got = select_command(actions, eps, min_fraction, Clusterer.FAST, any_risk, -0.3, A_MIN)
+        assert got == want[0], case
+        assert select_command(actions, eps, min_fraction, "sklearn", any_risk, -0.3,
+                              A_MIN) == want[0]
+        if min_fraction < 1.0:
+            count = max(1, int(np.ceil(min_fraction * m)))
+            decided += _command_of_sorted(actions, np.sort(actions), eps, count, 9.0)[0]
+    assert decided > 20
+    # a border point between two clusters: 0.35 (3 neighbours) is within 0.2 of the cores 0.19
+    # and 0.51 (12 each); sklearn gives it the label of the cluster whose first core comes first
+    # in index order
+    left, right = [0.0] * 10 + [0.19], [0.51] + [0.7] * 10
+    for x in (np.array(right + [0.35] + left), np.array(left + [0.35] + right),
+              np.array([0.35] + right + left)):
+        labels = dbscan_1d(x, 0.2, 6)
+        assert sorted(set(labels)) == [0, 1]  # the border point is in one of two clusters
+        assert not _command_of_sorted(x, np.sort(x), 0.2, 6, 9.0)[0]
+        assert select_command(x, 0.2, 6 / len(x), Clusterer.FAST, False, 0.0, A_MIN) == \
+            select_action(x, 0.2, 6 / len(x), Clusterer.FAST, False, 0.0, A_MIN)[0]
+    # few actions (sklearn's brute-force regime), no core point, and non-finite actions
+    x = np.array([0.5, 0.1, 0.12, 0.11, -3.0])
+    assert select_command(x, 0.2, 0.5, Clusterer.FAST, False, 0.0, A_MIN) == \
+        select_action(x, 0.2, 0.5, Clusterer.FAST, False, 0.0, A_MIN)[0]
+    x = np.linspace(-5.0, 1.0, 50)
+    assert select_command(x, 0.01, 0.1, Clusterer.FAST, True, 0.0, A_MIN) == A_MIN
+    assert select_command(x, 0.01, 0.1, Clusterer.FAST, False, 0.25, A_MIN) == 0.25
+    for bad in (np.r_[x, np.nan], np.r_[np.inf, x]):
+        with pytest.raises(ValueError, match="finite"):
+            select_command(bad, 0.2, 0.1, Clusterer.FAST, False, 0.0, A_MIN)
+
+
+@pytest.mark.parametrize("kind", range(4))
 def test_select_action_equals_its_numpy_formulation(kind):
     """The selection (dbscan_1d's labels, whose sorted path is one compiled pass after numpy's
     sort, then the lowest cluster mean in one compiled pass) gives the numpy formulation's

@@ -32,7 +32,7 @@ from .shared.particles import (
     np_maximum,
     np_minimum,
     sample_actions,
-    select_action,
+    select_command,
     weigh_and_resample,
 )
 
@@ -380,8 +380,8 @@ class OccludedParticlesPlanner(Planner):
         _, counts = weigh_and_resample(rng, w_s, w_d, bcfg.epsilon, risk, n)
         actions = a.repeat(counts)
         self._prev_actions = actions
-        accel, _ = select_action(actions, bcfg.dbscan_eps_mps2, bcfg.dbscan_min_fraction,
-                                 bcfg.clusterer, risk > 0.0, u_d, a_min)
+        accel = select_command(actions, bcfg.dbscan_eps_mps2, bcfg.dbscan_min_fraction,
+                               bcfg.clusterer, risk > 0.0, u_d, a_min)
         explain = LazyExplain(
             {"u_d": u_d, "w_s": w_s, "n_phantoms": n_phantoms, "risk": risk},
             {"frs_xy": lambda: route.path.xy(s_e),

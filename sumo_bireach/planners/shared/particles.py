@@ -13,10 +13,13 @@ import numpy as np
 
 from ...config import Clusterer
 from .dbscan1d import (
+    _BRUTE_MAX_N,
+    _cluster_spans,
     ascending_labels,
     dbscan_1d,
     dbscan_1d_sklearn,
     min_core_count,
+    neighbour_ranges,
 )
 
 __all__ = [
@@ -28,6 +31,7 @@ __all__ = [
     "resample_select",
     "sample_actions",
     "select_action",
+    "select_command",
     "weigh_and_resample",
 ]
 
@@ -261,6 +265,70 @@ def select_action(actions: np.ndarray, eps: float, min_fraction: float,
     return float(_lowest_mean(x, labels, int(labels.max()) + 1, fallback)), labels
 
 
+def select_command(actions: np.ndarray, eps: float, min_fraction: float,
+                   clusterer: Clusterer | str, any_risk: bool, u_d: float,
+                   a_min: float) -> float:
+    """:func:`select_action`'s command without its labels, for actions in any order.
+
+    With the fast clusterer, more than 11 finite actions and no border point shared by two
+    clusters, the clusters are those of the sorted copy (numpy's sort, no argsort), and each
+    cluster's mean is summed in index order over the actions in its span of values: the same
+    numbers as the labels would give. Otherwise (a shared border point takes the label of the
+    cluster sklearn numbers first, which needs the original indices) it is
+    :func:`select_action`'s.
+    """
+    x = np.asarray(actions, dtype=float)
+    n = len(x)
+    if not isinstance(clusterer, Clusterer):
+        clusterer = Clusterer(clusterer)
+    e = float(eps)
+    if clusterer is Clusterer.FAST and x.ndim == 1 and n > _BRUTE_MAX_N and 0.0 < e < np.inf:
+        xs = np.sort(x)
+        if np.isfinite(xs[0]) and np.isfinite(xs[-1]):  # NaN sorts last
+            fallback = float(a_min) if any_risk else float(u_d)
+            min_count = min_core_count(n, min_fraction * n)
+            if min_count is None:
+                return fallback
+            decided, accel = _command_of_sorted(x, xs, e, min_count, fallback)
+            if decided:
+                return float(accel)
+    return select_action(x, eps, min_fraction, clusterer, any_risk, u_d, a_min)[0]
+
+
+@numba.njit(cache=True)
+def _command_of_sorted(x, xs, eps, min_count, fallback):
+    """select_command's loop: (decided, command) from ``x`` and ``xs``, its ascending copy.
+    Cluster k holds the sorted positions [lo of its first core, one past its last core's last
+    neighbour); equal values share a neighbourhood, so a span of positions is a span of values
+    [xs[start], xs[stop - 1]] and the actions of the cluster are those with a value in it.
+    Not decided where two clusters' spans overlap (a shared border point)."""
+    lo, hi = neighbour_ranges(xs, eps)
+    c_first, c_stop, n_cl = _cluster_spans(lo, hi, min_count)
+    if n_cl == 0:
+        return True, fallback
+    v_lo = np.empty(n_cl)
+    v_hi = np.empty(n_cl)
+    for k in range(n_cl):
+        start = lo[c_first[k]]
+        if k > 0 and start < c_stop[k - 1]:
+            return False, fallback
+        v_lo[k], v_hi[k] = xs[start], xs[c_stop[k] - 1]
+    sums = np.zeros(n_cl)
+    members = np.zeros(n_cl, np.int64)
+    for i in range(x.shape[0]):
+        xi = x[i]
+        for k in range(n_cl):
+            if xi <= v_hi[k]:
+                if xi >= v_lo[k]:
+                    sums[k] += xi
+                    members[k] += 1
+                break
+    best = np.inf
+    for k in range(n_cl):
+        best = min(best, sums[k] / members[k])
+    return True, best
+
+
 @numba.njit(cache=True)
 def _resample_counts(w_s, w_d, eps, risk_term, u, n):
     """weigh_and_resample's loop: :func:`combined_weight` and :func:`resample`'s copies of
@@ -385,6 +453,7 @@ def warm_up() -> None:
     sample_actions(np.random.default_rng(0), np.zeros(24), 24, 0.1, 0.25, -1.0, 1.0)
     x = np.linspace(-1.0, 1.0, 24)
     select_action(x[::-1].copy(), 0.1, 0.05, Clusterer.FAST, False, 0.0, -1.0)
+    select_command(x[::-1].copy(), 0.1, 0.05, Clusterer.FAST, False, 0.0, -1.0)
     for risk in (0.0, 0.5):
         resample_select(x, np.full(24, 1.0 - risk), np.ones(24), 0.001, risk, 0.5, 0.1, 0.05,
                         0.0, -1.0)
