@@ -472,3 +472,47 @@ def test_in_constant_traffic_the_rules_for_traffic_that_reacts_never_fire(index)
     b = run_episode(rm, sc, "bireach-plus", off, record=True)
     assert [st.command.accel_mps2 for st in a.steps] == [st.command.accel_mps2 for st in b.steps]
     assert any(st.observed_ids for st in a.steps)
+
+
+@pytest.mark.unit
+def test_first_step_and_braking_equal_their_array_formulation():
+    """The plans' compiled first step and stepped stop against the numpy code they replaced,
+    bit for bit: speeds at and off the limit, standing, NaN-free extremes, stops that end on,
+    before and after the check times."""
+    from sumo_bireach.planners.bireach_plus import _STOP_EPS_M, _braking, _first_step
+    from sumo_bireach.planners.shared.particles import frs_position_at
+
+    rng = np.random.default_rng(8)
+    t = np.arange(0.0, 6.0 + 0.025, 0.05)
+    t.setflags(write=False)
+    mixed = 0
+    for case in range(200):
+        dt = float(rng.choice([0.1, 0.05, 0.25]))
+        decel = float(rng.choice([2.0, 3.5, 8.0, 2.1]))
+        # speeds on the stepped stop's grid (k·b·dt, which may divide to just below k)
+        on_grid = int(rng.integers(1, 12)) * decel * dt
+        s0 = float(rng.uniform(-5.0, 80.0))
+        v0 = float(rng.choice([0.0, 13.89, rng.uniform(0, 14), on_grid]))
+        if case < 10:  # 5·3.5·0.1 / (3.5·0.1) is 4.999999999999999 in float64
+            decel, dt, v0 = 3.5, 0.1, (5 + 5 * (case % 2)) * 3.5 * 0.1
+        cands = np.r_[np.linspace(-8.0, 2.5, int(rng.integers(2, 30))), rng.uniform(-9, 3, 3),
+                      0.0]
+        v_max = 13.89
+        v1 = np.minimum(np.maximum(v0 + cands * dt, 0.0), v_max)
+        s1 = s0 + (v0 + v1) * (0.5 * dt)
+        n_first = int(np.count_nonzero(t <= dt))
+        held = s0 + (s1 - s0)[:, None] * (t[:n_first] / dt)[None, :]
+        tail = np.maximum(t - dt, 0.0)
+        got = _first_step(s0, v0, cands, dt, t, v_max)
+        for a, b in zip(got, (s1, v1, held, tail), strict=True):
+            assert a.tobytes() == b.tobytes(), case
+        after = frs_position_at(s1[:, None], v1[:, None], -decel, tail[None, :], v_max)
+        r = v1 - np.floor(v1 / (decel * dt) + 1e-12) * (decel * dt)
+        extra = 0.5 * dt * r - r * r / (2.0 * decel)
+        stopped = tail[None, :] >= (v1 / decel)[:, None] - 1e-12
+        after += np.where(stopped, extra[:, None], 0.0) + _STOP_EPS_M
+        mixed += bool(stopped.any() and not stopped.all())
+        assert _braking(s1, v1, tail, decel, dt, v_max, 0.0, False).tobytes() == after.tobytes()
+        after += 0.05
+        assert _braking(s1, v1, tail, decel, dt, v_max, 0.05, True).tobytes() == after.tobytes()
+    assert mixed > 100  # stops that end within the checked times

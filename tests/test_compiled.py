@@ -33,6 +33,7 @@ COMPILED = {
     "sumo_bireach.planners.shared.gates": ("_clear",),
     "sumo_bireach.planners.shared.lane_visibility": ("_window_edges",),
     "sumo_bireach.planners.leading_edge": ("_plan_positions",),
+    "sumo_bireach.planners.bireach_plus": ("_first_step", "_braking"),
     "sumo_bireach.planners.shared.overlap": ("_overlap_hull",),
 }
 

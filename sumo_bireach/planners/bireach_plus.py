@@ -61,6 +61,7 @@ from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
+import numba
 import numpy as np
 
 from ..network import Movement
@@ -68,7 +69,7 @@ from .base import Command, EgoObs, Observation, Planner
 from .shared.conflicts import candidate_zones
 from .shared.gates import Agents, Gate, gates_for_route, plans_clear
 from .shared.lane_visibility import leading_edges_within
-from .shared.particles import frs_position_at
+from .shared.particles import frs_position, frs_position_at, np_maximum, np_minimum
 from .shared.reachability import BidirectionalReachability
 
 # Added to the stop plans' positions (m) beyond their exact stepped stop: rounding only.
@@ -173,6 +174,59 @@ def refuge_positions(s1: np.ndarray, v1: np.ndarray, tail: np.ndarray, target: f
     return s, ok[:, 0]
 
 
+@numba.njit(cache=True)
+def _first_step(s0, v0, cands, dt, t, v_max):
+    """BireachPlusPlanner._first_step's arithmetic, the numpy code it replaced in its order:
+    (s1, v1) (C,), the held positions (C, n) at the n check times t <= dt, the times after."""
+    n_c, n_t = cands.shape[0], t.shape[0]
+    v1 = np.empty(n_c)
+    s1 = np.empty(n_c)
+    half = 0.5 * dt
+    for c in range(n_c):
+        v1[c] = np_minimum(np_maximum(v0 + cands[c] * dt, 0.0), v_max)
+        s1[c] = s0 + (v0 + v1[c]) * half
+    n_first = 0
+    for j in range(n_t):
+        n_first += t[j] <= dt
+    held = np.empty((n_c, n_first))
+    for c in range(n_c):
+        for j in range(n_first):
+            held[c, j] = s0 + (s1[c] - s0) * (t[j] / dt)
+    tail = np.empty(n_t)
+    for j in range(n_t):
+        tail[j] = np_maximum(t[j] - dt, 0.0)
+    return s1, v1, held, tail
+
+
+@numba.njit(cache=True)
+def _braking(s1, v1, tail, b, dt, v_max, room, has_room):
+    """BireachPlusPlanner._braking's arithmetic, the numpy code it replaced in its order: the
+    continuous stop (frs_position), the stepped stop's extra distance once stopped and
+    _STOP_EPS_M, then ``room`` when ``has_room``."""
+    n_c, n_t = s1.shape[0], tail.shape[0]
+    out = np.empty((n_c, n_t))
+    bdt = b * dt
+    for c in range(n_c):
+        r = v1[c] - np.floor(v1[c] / bdt + 1e-12) * bdt
+        extra = 0.5 * dt * r - r * r / (2.0 * b)
+        t_stop = v1[c] / b - 1e-12
+        for j in range(n_t):
+            x = frs_position(s1[c], v1[c], -b, tail[j], v_max)
+            x = x + ((extra if tail[j] >= t_stop else 0.0) + _STOP_EPS_M)
+            out[c, j] = x + room if has_room else x
+    return out
+
+
+def warm_up() -> None:
+    """Load (or, the first time on a machine, compile) the compiled loops with the argument
+    types the planner passes."""
+    t = np.arange(0.0, 1.0, 0.25)
+    t.setflags(write=False)  # as the planner's check times
+    s1, v1, _, tail = _first_step(0.0, 1.0, np.zeros(2), 0.1, t, 10.0)
+    for has_room in (False, True):
+        _braking(s1, v1, tail, 3.0, 0.1, 10.0, 0.05 if has_room else 0.0, has_room)
+
+
 class Plans(NamedTuple):
     """Centre positions (C, T) of each candidate held for one step and then: full acceleration
     (``go``), the comfortable stop (``stop``), and full acceleration then the comfortable stop at
@@ -258,27 +312,18 @@ class BireachPlusPlanner(Planner):
         """Each candidate's first step as the controller and SUMO take it (ballistic, the speed
         clipped): (s1, v1) at its end (C,), the positions ``held`` (C, n) at the check times
         within it (a prefix of them) and the times ``tail`` (T,) after it."""
-        t, v_max = self._t, self.config.ego.speed_max_mps
-        v1 = np.minimum(np.maximum(v0 + cands * dt, 0.0), v_max)
-        s1 = s0 + (v0 + v1) * (0.5 * dt)
-        n_first = int(np.count_nonzero(t <= dt))
-        held = s0 + (s1 - s0)[:, None] * (t[:n_first] / dt)[None, :]  # t / dt in [0, 1]
-        return s1, v1, held, np.maximum(t - dt, 0.0)
+        return _first_step(float(s0), float(v0), np.asarray(cands, dtype=float), float(dt),
+                           self._t, float(self.config.ego.speed_max_mps))
 
     def _braking(self, s1: np.ndarray, v1: np.ndarray, tail: np.ndarray, decel_mps2: float,
-                 dt: float) -> np.ndarray:
+                 dt: float, room_m: float | None = None) -> np.ndarray:
         """Centre positions (C, T) of braking at ``decel_mps2`` to a stop from (s1, v1), as the
         controller brakes: in steps, the continuous positions until the last, partial step,
         which SUMO integrates as dt·r/2 (r: the speed left) where the continuous stop takes
-        r²/(2b); that difference comes after the stop."""
-        after = frs_position_at(s1[:, None], v1[:, None], -decel_mps2, tail[None, :],
-                                self.config.ego.speed_max_mps)
-        b = decel_mps2
-        r = v1 - np.floor(v1 / (b * dt) + 1e-12) * (b * dt)
-        extra = 0.5 * dt * r - r * r / (2.0 * b)  # (C,), >= 0
-        stopped = tail[None, :] >= (v1 / b)[:, None] - 1e-12
-        after += np.where(stopped, extra[:, None], 0.0) + _STOP_EPS_M
-        return after
+        r²/(2b); that difference comes after the stop. ``room_m`` is then added, when given."""
+        return _braking(s1, v1, tail, float(decel_mps2), float(dt),
+                        float(self.config.ego.speed_max_mps), 0.0 if room_m is None else room_m,
+                        room_m is not None)
 
     def _comfort_plans(self, s0: float, v0: float, cands: np.ndarray, dt: float,
                        refuge_s: float | None) -> Plans:
@@ -289,8 +334,7 @@ class BireachPlusPlanner(Planner):
         n_first = held.shape[1]
         go = frs_position_at(s1[:, None], v1[:, None], ec.accel_max_mps2, tail[None, :],
                              ec.speed_max_mps)
-        stop = self._braking(s1, v1, tail, pc.stop_decel_mps2, dt)
-        stop += _STOP_ROOM_M
+        stop = self._braking(s1, v1, tail, pc.stop_decel_mps2, dt, _STOP_ROOM_M)
         ref = None
         if refuge_s is not None:
             ref = np.full((len(cands), len(tail)), -np.inf)

@@ -32,11 +32,11 @@ def warm_up_compiled() -> None:
     that a process pays for them before its first simulation is timed: from numba's cache in a
     few tenths of a second, or compiled (some seconds) the first time on a machine."""
     from ..geometry import visibility
-    from . import leading_edge, occluded_particles
+    from . import bireach_plus, leading_edge, occluded_particles
     from .shared import dbscan1d, gates, lane_visibility, overlap, particles, reachability
 
     for module in (visibility, reachability, particles, dbscan1d, occluded_particles, gates,
-                   lane_visibility, leading_edge, overlap):
+                   lane_visibility, leading_edge, overlap, bireach_plus):
         module.warm_up()
 
 
