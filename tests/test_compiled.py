@@ -24,7 +24,7 @@ COMPILED = {
                                                   "_zone_weights", "_particle_states",
                                                   "_on_boxes"),
     "sumo_bireach.planners.shared.particles": ("_transition", "_resample_counts",
-                                                "_select_ascending", "_lowest_mean",
+                                                "_command_ascending", "_lowest_mean",
                                                 "_command_of_sorted"),
     # (neighbour_ranges and its within_bound are compiled into both)
     "sumo_bireach.planners.shared.dbscan1d": ("ascending_labels", "sorted_labels"),

@@ -14,6 +14,7 @@ from sumo_bireach.planners.shared.particles import (
     frs_const_accel,
     resample,
     resample_select,
+    resampled_labels,
     sample_actions,
     select_action,
     weigh_and_resample,
@@ -285,8 +286,9 @@ def test_resample_select_equals_the_numpy_chain_bit_for_bit(case):
             want = _chain_numpy(a, w_s, w_d, eps, u, 0.2, min_fraction, u_d)
         got = resample_select(a, w_s, w_d, eps, 1.0 - float(w_s.min()), u, 0.2, min_fraction,
                               u_d, A_MIN)
-        assert _same(got[0], want[0]) and _same(got[1], want[1])
-        assert _same(got[2], want[2]) and got[3] == want[3]
+        assert _same(got[0], want[0]) and _same(got[1], want[1]) and got[2] == want[3]
+        # the labels, for the explanation only, from the resampled actions
+        assert _same(resampled_labels(got[1], 0.2, min_fraction), want[2])
 
 
 @pytest.mark.parametrize("case", ["no risk", "risk", "concentrated", "all zero", "nan and negative",

@@ -29,6 +29,7 @@ __all__ = [
     "frs_position_at",
     "resample",
     "resample_select",
+    "resampled_labels",
     "sample_actions",
     "select_action",
     "select_command",
@@ -385,15 +386,41 @@ def weigh_and_resample(rng: np.random.Generator, w_s: np.ndarray, w_d: np.ndarra
 
 
 @numba.njit(cache=True)
-def _select_ascending(x, dbscan_eps, min_count, fallback):
-    """resample_select's last loop: :func:`select_action` on ascending ``x`` with the fast
-    clusterer (labels of :func:`ascending_labels`; cluster sums in index order, as
-    ``np.bincount``'s); ``fallback`` without any cluster."""
-    n = x.shape[0]
+def _command_ascending(x, dbscan_eps, min_count, fallback):
+    """resample_select's last loop: :func:`select_action`'s command on ascending ``x`` with the
+    fast clusterer, without its labels. The clusters of :func:`ascending_labels` are spans of
+    positions, each starting where the one before ends at the latest (a shared border point
+    is the left one's), so each cluster's sum runs over its span in index order, as
+    ``np.bincount``'s over its labels; ``fallback`` without any cluster (or ``min_count`` < 0:
+    no core point is possible)."""
     if min_count < 0:
-        return np.full(n, -1, np.intp), fallback
-    labels = ascending_labels(x, dbscan_eps, min_count)
-    return labels, _lowest_mean(x, labels, labels.max() + 1, fallback)
+        return fallback
+    lo, hi = neighbour_ranges(x, dbscan_eps)
+    c_first, c_stop, n_cl = _cluster_spans(lo, hi, min_count)
+    if n_cl == 0:
+        return fallback
+    best = np.inf
+    end = 0
+    for k in range(n_cl):
+        start = max(lo[c_first[k]], end)
+        total = 0.0
+        for q in range(start, c_stop[k]):
+            total += x[q]
+        best = min(best, total / (c_stop[k] - start))
+        end = c_stop[k]
+    return best
+
+
+def resampled_labels(resampled: np.ndarray, dbscan_eps: float, min_fraction: float
+                     ) -> np.ndarray:
+    """The DBSCAN labels of :func:`resample_select`'s ascending resampled actions (those of
+    :func:`ascending_labels`, -1 for noise), for explanations: the command does not need them.
+    """
+    x = np.asarray(resampled, dtype=float)
+    min_count = min_core_count(len(x), min_fraction * len(x))
+    if min_count is None:
+        return np.full(len(x), -1, dtype=np.intp)
+    return ascending_labels(x, float(dbscan_eps), min_count)
 
 
 @numba.njit(cache=True)
@@ -418,11 +445,12 @@ def _lowest_mean(x, labels, n_lab, fallback):
 
 def resample_select(a: np.ndarray, w_s: np.ndarray, w_d: np.ndarray, eps: float, risk: float,
                     u: float, dbscan_eps: float, min_fraction: float, u_d: float,
-                    a_min: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+                    a_min: float) -> tuple[np.ndarray, np.ndarray, float]:
     """:func:`combined_weight`, :func:`resample` with the uniform draw ``u``, the sort of the
-    resampled actions and :func:`select_action` with the fast clusterer, in two compiled
-    loops around numpy's sort, giving the same numbers (the tests keep the numpy functions as
-    their oracle).
+    resampled actions and :func:`select_action`'s command with the fast clusterer, in two
+    compiled loops around numpy's sort, giving the same numbers (the tests keep the numpy
+    functions as their oracle); the labels, which the command does not need, are
+    :func:`resampled_labels`'.
 
     Args:
         a: the sampled actions (m/s²), (N,); w_s, w_d: their weights (eqs. 10, 11).
@@ -432,7 +460,7 @@ def resample_select(a: np.ndarray, w_s: np.ndarray, w_d: np.ndarray, eps: float,
         u_d, a_min: the desired action and the hardest braking (m/s²).
 
     Returns:
-        (weights w (N,), resampled actions ascending (N,), their DBSCAN labels, command).
+        (weights w (N,), resampled actions ascending (N,), command).
     """
     a = np.asarray(a, dtype=float)
     n = len(a)
@@ -442,10 +470,10 @@ def resample_select(a: np.ndarray, w_s: np.ndarray, w_d: np.ndarray, eps: float,
                                  float(eps), (1.0 - eps) * risk, float(u), n)
     resampled = np.sort(a.repeat(counts))
     min_count = min_core_count(n, min_fraction * n)
-    labels, accel = _select_ascending(resampled, float(dbscan_eps),
-                                      -1 if min_count is None else min_count,
-                                      float(a_min) if risk > 0.0 else float(u_d))
-    return w, resampled, labels, float(accel)
+    accel = _command_ascending(resampled, float(dbscan_eps),
+                               -1 if min_count is None else min_count,
+                               float(a_min) if risk > 0.0 else float(u_d))
+    return w, resampled, float(accel)
 
 
 def warm_up() -> None:

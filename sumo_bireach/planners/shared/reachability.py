@@ -41,6 +41,7 @@ from .particles import (
     frs_position,
     resample,
     resample_select,
+    resampled_labels,
     sample_actions,
     select_action,
 )
@@ -357,8 +358,8 @@ class BireachExplain(Mapping):
 
     def __init__(self, route: Movement, geometry: ReachGeometry,
                  brs: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
-                 values: dict[str, Any]) -> None:
-        self._route, self._geo = route, geometry
+                 values: dict[str, Any], settings: BireachConfig) -> None:
+        self._route, self._geo, self._settings = route, geometry, settings
         self._values = values
         values["brs_movement"], values["brs_particle"], self._brs_x, values["brs_ws"] = brs
 
@@ -368,6 +369,9 @@ class BireachExplain(Mapping):
             return self._route.path.xy(v["frs_s"])
         if key == "movements":
             return tuple(z.other.movement_id for z in self._geo.zones)
+        if key == "labels":
+            bc = self._settings
+            return resampled_labels(v["resampled"], bc.dbscan_eps_mps2, bc.dbscan_min_fraction)
         if key == "brs_s":
             return self._geo.to_arc_length(v["brs_movement"], self._brs_x)
         if key == "brs_xy":
@@ -456,9 +460,10 @@ class BidirectionalReachability:
         # resampled set is exchangeable) and selection
         w_d = desired_weight(a, u_d, bc.sigma_u_mps2)
         if bc.clusterer is Clusterer.FAST:
-            w, resampled, labels, accel = resample_select(
+            w, resampled, accel = resample_select(
                 a, w_s, w_d, bc.epsilon, risk, rng.random(), bc.dbscan_eps_mps2,
                 bc.dbscan_min_fraction, u_d, a_min)
+            labels = None  # computed if the explanation is read
         else:  # scikit-learn's DBSCAN: the numpy path, step by step
             w = combined_weight(w_s, w_d, bc.epsilon)
             resampled = np.sort(a[resample(rng, w, n)])
@@ -467,7 +472,9 @@ class BidirectionalReachability:
                                           u_d, a_min)
         self.prev_actions = resampled
 
-        explain = BireachExplain(obs.route, geo, brs, {
-            "frs_s": s_T, "frs_T": T, "v_o": v_o, "actions": a, "w_s": w_s, "w_d": w_d,
-            "weights": w, "resampled": resampled, "labels": labels, "risk": risk, "u_d": u_d})
+        values = {"frs_s": s_T, "frs_T": T, "v_o": v_o, "actions": a, "w_s": w_s, "w_d": w_d,
+                  "weights": w, "resampled": resampled, "risk": risk, "u_d": u_d}
+        if labels is not None:
+            values["labels"] = labels
+        explain = BireachExplain(obs.route, geo, brs, values, bc)
         return Command(accel, risk=risk, explain=explain)
