@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from ..caches import cache
 from .base import Command, Observation, Planner
 from .shared.conflicts import GRID_M, candidate_zones
 from .shared.desired import desired_for
@@ -116,8 +117,17 @@ def trajectories(s0: np.ndarray, v0: np.ndarray, a: np.ndarray, t: np.ndarray, s
         :func:`near_table` wants them; position [j, r] is :func:`frs_position_at` of particle
         rows[j] at time [j, r] = linspace(0, 1, m)[r] · t[rows[j]].
     """
-    return _trajectories(s0, v0, a, t, s_e, np.linspace(0.0, 1.0, m), float(extent[0]),
+    return _trajectories(s0, v0, a, t, s_e, _unit_times(int(m)), float(extent[0]),
                          float(extent[1]), float(v_max))
+
+
+@cache(maxsize=8)
+def _unit_times(m: int) -> np.ndarray:
+    """``np.linspace(0, 1, m)``, made once per m (np.linspace costs more than the loop it
+    feeds); shared, so read-only."""
+    lin = np.linspace(0.0, 1.0, m)
+    lin.setflags(write=False)
+    return lin
 
 
 @numba.njit(cache=True)
@@ -287,7 +297,7 @@ def warm_up() -> None:
     _, lo, hi, tau, first, last = _near(s_e, s_e.copy(), 0.0, 1.0, 0.0, lo_p, hi_p, has)
     _count(lo, hi, tau, first, last, np.zeros(1), np.ones(1), _BAND_SLACK_M)
     x = np.zeros(3)
-    _trajectories(x, x, x, x, x, np.linspace(0.0, 1.0, 2), 0.0, 1.0, 10.0)
+    _trajectories(x, x, x, x, x, _unit_times(2), 0.0, 1.0, 10.0)
     start, length, count = _hidden_stretches(np.zeros(2, dtype=bool), 0.5, 1.0, 1.0)
     _place(start, length, count, np.zeros(int(count.sum())))
 
