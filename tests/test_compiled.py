@@ -18,7 +18,8 @@ PKG = Path(sumo_bireach.__file__).parent
 
 # every module with compiled loops, and the loops the package calls from Python
 COMPILED = {
-    "sumo_bireach.geometry.visibility": ("_star", "_visible"),  # (_np_min is compiled into it)
+    # (_np_min is compiled into _star, point_visible into _visible and _window_edges)
+    "sumo_bireach.geometry.visibility": ("_star", "_visible"),
     "sumo_bireach.geometry.footprint": (),  # (rect_pair_overlaps: compiled into _overlap_hull)
     "sumo_bireach.planners.shared.reachability": ("_pairs", "_visible_fraction",
                                                   "_zone_weights", "_particle_states",

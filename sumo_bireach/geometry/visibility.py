@@ -198,20 +198,26 @@ def warm_up() -> None:
 
 
 @numba.njit(cache=True)
+def point_visible(x, y, sx, sy, width, n_bins, radius):
+    """Visibility.visible for one point (x, y), the sensor at (sx, sy), for compiled callers:
+    visible when its distance from the sensor is below the radius of its angular bin
+    floor((atan2(dy, dx) + pi) / width) mod B (atan2 may return +pi exactly, which is bin 0's
+    start); a NaN point is not."""
+    dx = x - sx
+    dy = y - sy
+    dist = math.hypot(dx, dy)
+    pos = (math.atan2(dy, dx) + np.pi) / width
+    if not (dist == dist and pos == pos):
+        return False
+    return dist < radius[np.int64(math.floor(pos)) % n_bins]
+
+
+@numba.njit(cache=True)
 def _visible(xy, sx, sy, width, n_bins, radius):
-    """Visibility.visible's loop: point i is visible when its distance from the sensor is below
-    the radius of its angular bin floor((atan2(dy, dx) + pi) / width) mod B (atan2 may return
-    +pi exactly, which is bin 0's start); a NaN point is not."""
+    """Visibility.visible's loop: :func:`point_visible` of each point."""
     out = np.empty(xy.shape[0], np.bool_)
     for i in range(xy.shape[0]):
-        dx = xy[i, 0] - sx
-        dy = xy[i, 1] - sy
-        dist = math.hypot(dx, dy)
-        pos = (math.atan2(dy, dx) + np.pi) / width
-        if not (dist == dist and pos == pos):
-            out[i] = False
-            continue
-        out[i] = dist < radius[np.int64(math.floor(pos)) % n_bins]
+        out[i] = point_visible(xy[i, 0], xy[i, 1], sx, sy, width, n_bins, radius)
     return out
 
 

@@ -15,7 +15,7 @@ import numba
 import numpy as np
 
 from ...caches import cache
-from ...geometry.visibility import Visibility
+from ...geometry.visibility import Visibility, point_visible
 from ...network import Movement
 from .particles import np_maximum, np_minimum
 
@@ -135,16 +135,17 @@ class _EdgeWindows:
     ds: float
 
     def edges(self, vis: Visibility) -> list[float]:
-        seen = vis.visible(self.pts) if len(self.pts) else np.zeros(0, dtype=bool)
-        return _window_edges(seen, self.k_start, self.k_end, self.s_before, self.first,
-                             self.ds).tolist()
+        return _window_edges(self.pts, float(vis.sensor_xy[0]), float(vis.sensor_xy[1]),
+                             vis.bin_width_rad, vis.n_bins, vis.radius_m, self.k_start,
+                             self.k_end, self.s_before, self.first, self.ds).tolist()
 
 
 @numba.njit(cache=True)
-def _window_edges(seen, k_start, k_end, s_before, first, ds):
-    """_EdgeWindows.edges' loop: per window, the end of its last hidden cell (``seen`` of its
-    cells, from ``first`` on), capped at s_before; the window's start when all of it is seen;
-    for an empty window, s_before clipped to [0, the path's end]."""
+def _window_edges(pts, sx, sy, width, n_bins, radius, k_start, k_end, s_before, first, ds):
+    """_EdgeWindows.edges' loop: per window, the end of its last hidden cell (the cells' midpoints
+    ``pts``, from ``first`` on, tested with :func:`point_visible` from the last cell back, so
+    only until the first hidden one), capped at s_before; the window's start when all of it is
+    seen; for an empty window, s_before clipped to [0, the path's end]."""
     out = np.empty(k_start.shape[0])
     for w in range(k_start.shape[0]):
         n = k_end[w] - k_start[w]
@@ -153,7 +154,8 @@ def _window_edges(seen, k_start, k_end, s_before, first, ds):
             continue
         out[w] = k_start[w] * ds
         for q in range(n - 1, -1, -1):
-            if not seen[first[w] + q]:
+            c = first[w] + q
+            if not point_visible(pts[c, 0], pts[c, 1], sx, sy, width, n_bins, radius):
                 out[w] = np_minimum((k_start[w] + q + 1) * ds, s_before[w])
                 break
     return out
@@ -162,9 +164,10 @@ def _window_edges(seen, k_start, k_end, s_before, first, ds):
 def warm_up() -> None:
     """Load (or compile) the compiled loop with the argument types the planners pass."""
     k0, k1, s = np.zeros(1, dtype=np.int64), np.ones(1, dtype=np.int64), np.ones(1)
-    for arr in (k0, k1, s):
-        arr.flags.writeable = False  # as _EdgeWindows holds them
-    _window_edges(np.zeros(1, dtype=bool), k0, k1, s, k0, 0.5)
+    pts, radius = np.zeros((1, 2)), np.ones(8)
+    for arr in (k0, k1, s, pts, radius):
+        arr.flags.writeable = False  # as _EdgeWindows and Visibility hold them
+    _window_edges(pts, 1.0, 0.0, 2.0 * np.pi / 8, 8, radius, k0, k1, s, k0, 0.5)
 
 
 @cache(maxsize=1024)
