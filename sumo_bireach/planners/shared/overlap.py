@@ -112,11 +112,9 @@ def _tables(rm: RoadMap, route_id: str, le: float, we: float, lo: float, wo: flo
                         min(z.other_s_out + reach, z.other.length) + GRID_M, GRID_M)
         (e_xy, e_hd), (o_xy, o_hd) = (_poses(route, s_e, le, sumo_pose),
                                       _poses(z.other, s_o, lo, sumo_pose))
-        d2 = (np.sum(e_xy * e_xy, axis=1)[:, None] + np.sum(o_xy * o_xy, axis=1)[None, :]
-              - 2.0 * e_xy @ o_xy.T)
         # both footprints grown by half a grid cell at either end (and a little sideways for
         # curved paths): any overlap between grid points shows at the nearest grid points
-        lo_k, hi_k = _overlap_hull(d2, reach * reach, e_xy, np.cos(e_hd), np.sin(e_hd), o_xy,
+        lo_k, hi_k = _overlap_hull(reach * reach, e_xy, np.cos(e_hd), np.sin(e_hd), o_xy,
                                    np.cos(o_hd), np.sin(o_hd), s_o,
                                    0.5 * (le + GRID_M), 0.5 * (we + _CURVE_PAD_M),
                                    0.5 * (lo_m + GRID_M), 0.5 * (wo_m + _CURVE_PAD_M))
@@ -128,21 +126,30 @@ def _tables(rm: RoadMap, route_id: str, le: float, we: float, lo: float, wo: flo
     return tuple(out)
 
 
+# The pairs _overlap_hull tests: squared centre distance below reach² (1 + this). Two
+# rectangles that overlap (by more than footprint's tolerance on every axis) have their centres
+# closer than the sum of their half diagonals, ``reach``; the slack only keeps rounding of the
+# distance from dropping such a pair (the array code this replaced prefiltered with
+# |e|² + |o|² - 2 e·o, whose rounding near the bound differs; the rectangle test decides).
+_REACH_SLACK = 1e-9
+
+
 @numba.njit(cache=True)
-def _overlap_hull(d2, reach2, e_xy, e_cos, e_sin, o_xy, o_cos, o_sin, s_o, la, wa, lb, wb):
+def _overlap_hull(reach2, e_xy, e_cos, e_sin, o_xy, o_cos, o_sin, s_o, la, wa, lb, wb):
     """Per ego grid point i, the least and greatest s_o[j] whose footprint overlaps the ego's
-    (+inf and -inf if none), over the pairs with ``d2[i, j] < reach2`` (the squared centre
-    distances): the rectangle test of :func:`rect_pair_overlaps` with the half sizes
-    la, wa (ego) and lb, wb (other)."""
-    n_e, n_o = d2.shape
+    (+inf and -inf if none): the rectangle test of :func:`rect_pair_overlaps` with the half
+    sizes la, wa (ego) and lb, wb (other), made for the pairs whose centres are within reach
+    (``reach2``, squared, with :data:`_REACH_SLACK`); no pair beyond it can overlap."""
+    n_e, n_o = e_xy.shape[0], o_xy.shape[0]
+    bound = reach2 * (1.0 + _REACH_SLACK)
     lo = np.full(n_e, np.inf)
     hi = np.full(n_e, -np.inf)
     for i in range(n_e):
         ex, ey, ca, sa = e_xy[i, 0], e_xy[i, 1], e_cos[i], e_sin[i]
         for j in range(n_o):
-            if d2[i, j] < reach2 and rect_pair_overlaps(o_xy[j, 0] - ex, o_xy[j, 1] - ey, ca,
-                                                        sa, o_cos[j], o_sin[j], la, wa, lb,
-                                                        wb):
+            dx, dy = o_xy[j, 0] - ex, o_xy[j, 1] - ey
+            if dx * dx + dy * dy < bound and rect_pair_overlaps(dx, dy, ca, sa, o_cos[j],
+                                                                o_sin[j], la, wa, lb, wb):
                 lo[i] = min(lo[i], s_o[j])
                 hi[i] = max(hi[i], s_o[j])
     return lo, hi
@@ -152,4 +159,4 @@ def warm_up() -> None:
     """Load (or, the first time on a machine, compile) the compiled loop with the argument
     types the tables pass."""
     one, xy = np.ones(1), np.zeros((1, 2))
-    _overlap_hull(np.zeros((1, 1)), 1.0, xy, one, one, xy, one, one, one, 1.0, 1.0, 1.0, 1.0)
+    _overlap_hull(1.0, xy, one, one, xy, one, one, one, 1.0, 1.0, 1.0, 1.0)
