@@ -324,6 +324,26 @@ def test_weigh_and_resample_equals_combined_weight_and_resample(case):
         assert got_rng.random() == want_rng.random()  # the same draws taken
 
 
+def _selection_case(rng, kind, m_low, shuffle_p):
+    """Resampled actions as the planners select from (each particle's copies together, or
+    shuffled with probability ``shuffle_p``): spread, clustered or tied, sometimes one
+    survivor drawn m times; and DBSCAN's settings, some without any core point."""
+    m = int(rng.integers(m_low, 2000))
+    a = _random_actions(rng, kind, m)
+    if rng.random() < 0.3:
+        a = rng.choice(a[: max(1, m // 20)], m)  # ties between particles
+    w = rng.random(m) ** float(rng.choice([1.0, 8.0, 40.0]))
+    if rng.random() < 0.1:
+        w = np.zeros(m)
+        w[int(rng.integers(m))] = 1.0  # one particle drawn m times
+    actions = a[resample(rng, w, m)]
+    if rng.random() < shuffle_p:
+        actions = rng.permutation(actions)
+    eps = float(rng.choice([0.05, 0.2, 0.5]))
+    min_fraction = float(rng.choice([0.01, 0.05, 0.2, 1.5]))
+    return actions, eps, min_fraction, bool(rng.random() < 0.5)
+
+
 @pytest.mark.parametrize("kind", range(4))
 def test_select_command_is_select_actions_command(kind):
     """occluded-particles' selection without labels (numpy's sort, clusters as spans of values,
@@ -335,17 +355,8 @@ def test_select_command_is_select_actions_command(kind):
     rng = np.random.default_rng(20 + kind)
     decided = 0
     for case in range(40):
-        m = int(rng.integers(12, 2000))
-        a = _random_actions(rng, kind, m)
-        if rng.random() < 0.3:
-            a = rng.choice(a[: max(1, m // 20)], m)
-        w = rng.random(m) ** float(rng.choice([1.0, 8.0, 40.0]))
-        actions = a[resample(rng, w, m)]
-        if rng.random() < 0.5:
-            actions = rng.permutation(actions)
-        eps = float(rng.choice([0.05, 0.2, 0.5]))
-        min_fraction = float(rng.choice([0.01, 0.05, 0.2, 1.5]))
-        any_risk = bool(rng.random() < 0.5)
+        actions, eps, min_fraction, any_risk = _selection_case(rng, kind, 12, 0.5)
+        m = len(actions)
         want = select_action(actions, eps, min_fraction, Clusterer.FAST, any_risk, -0.3, A_MIN)
         got = select_command(actions, eps, min_fraction, Clusterer.FAST, any_risk, -0.3, A_MIN)
         assert got == want[0], case
@@ -388,20 +399,7 @@ def test_select_action_equals_its_numpy_formulation(kind):
     actions, a single survivor, shuffled input and settings without any core point."""
     rng = np.random.default_rng(10 + kind)
     for _ in range(30):
-        m = int(rng.integers(20, 2000))
-        a = _random_actions(rng, kind, m)
-        if rng.random() < 0.3:
-            a = rng.choice(a[: max(1, m // 20)], m)  # ties between particles
-        w = rng.random(m) ** float(rng.choice([1.0, 8.0, 40.0]))
-        if rng.random() < 0.1:
-            w = np.zeros(m)
-            w[int(rng.integers(m))] = 1.0  # one particle drawn m times
-        actions = a[resample(rng, w, m)]
-        if rng.random() < 0.3:
-            actions = rng.permutation(actions)
-        eps = float(rng.choice([0.05, 0.2, 0.5]))
-        min_fraction = float(rng.choice([0.01, 0.05, 0.2, 1.5]))
-        any_risk = bool(rng.random() < 0.5)
+        actions, eps, min_fraction, any_risk = _selection_case(rng, kind, 20, 0.3)
         for x in (actions, np.sort(actions)):
             want = select_numpy(x, eps, min_fraction, Clusterer.FAST, any_risk, -0.3, A_MIN)
             got = select_action(x, eps, min_fraction, Clusterer.FAST, any_risk, -0.3, A_MIN)
