@@ -74,8 +74,8 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-__all__ = ["ascending_labels", "dbscan_1d", "dbscan_1d_sklearn", "min_core_count",
-           "neighbour_ranges", "sorted_labels", "within_bound"]
+__all__ = ["ascending_labels", "ascending_spans", "dbscan_1d", "dbscan_1d_sklearn",
+           "min_core_count", "neighbour_ranges", "sorted_labels", "within_bound"]
 
 # sklearn's NearestNeighbors(algorithm="auto") uses brute force iff n_neighbors (5) >= n // 2.
 _BRUTE_MAX_N = 11
@@ -333,17 +333,33 @@ def _cluster_spans(lo, hi, min_count):
 
 
 @numba.njit(cache=True)
-def ascending_labels(x, eps, min_count):
-    """Labels of ascending ``x`` (see :func:`_dbscan_ascending`), core points having at least
-    ``min_count`` neighbours (themselves included): the clusters numbered left to right, a
-    border point between two in the left (smaller) one."""
+def ascending_spans(x, eps, min_count):
+    """The clusters of ascending ``x``, core points having at least ``min_count`` neighbours
+    (themselves included), as spans of positions left to right: cluster k holds
+    start[k] .. stop[k] - 1, a border point between two clusters going to the left one; and
+    whether any border point is shared that way (it is in both clusters' reach)."""
     lo, hi = neighbour_ranges(x, eps)
     c_first, c_stop, n_cl = _cluster_spans(lo, hi, min_count)
-    labels = np.full(x.shape[0], -1, np.intp)
+    start = np.empty(n_cl, np.int64)
+    shared = False
     end = 0  # where the previous cluster's span ends
     for k in range(n_cl):
-        labels[max(lo[c_first[k]], end) : c_stop[k]] = k
+        reach = lo[c_first[k]]
+        shared |= reach < end
+        start[k] = max(reach, end)
         end = c_stop[k]
+    return start, c_stop[:n_cl], shared
+
+
+@numba.njit(cache=True)
+def ascending_labels(x, eps, min_count):
+    """Labels of ascending ``x`` (see :func:`_dbscan_ascending`), core points having at least
+    ``min_count`` neighbours (themselves included): the clusters of :func:`ascending_spans`
+    numbered left to right."""
+    start, stop, _ = ascending_spans(x, eps, min_count)
+    labels = np.full(x.shape[0], -1, np.intp)
+    for k in range(start.shape[0]):
+        labels[start[k] : stop[k]] = k
     return labels
 
 

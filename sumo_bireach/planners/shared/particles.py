@@ -14,12 +14,11 @@ import numpy as np
 from ...config import Clusterer
 from .dbscan1d import (
     _BRUTE_MAX_N,
-    _cluster_spans,
     ascending_labels,
+    ascending_spans,
     dbscan_1d,
     dbscan_1d_sklearn,
     min_core_count,
-    neighbour_ranges,
 )
 
 __all__ = [
@@ -299,21 +298,18 @@ def select_command(actions: np.ndarray, eps: float, min_fraction: float,
 @numba.njit(cache=True)
 def _command_of_sorted(x, xs, eps, min_count, fallback):
     """select_command's loop: (decided, command) from ``x`` and ``xs``, its ascending copy.
-    Cluster k holds the sorted positions [lo of its first core, one past its last core's last
-    neighbour); equal values share a neighbourhood, so a span of positions is a span of values
-    [xs[start], xs[stop - 1]] and the actions of the cluster are those with a value in it.
-    Not decided where two clusters' spans overlap (a shared border point)."""
-    lo, hi = neighbour_ranges(xs, eps)
-    c_first, c_stop, n_cl = _cluster_spans(lo, hi, min_count)
+    The clusters are :func:`ascending_spans` of ``xs``; equal values share a neighbourhood, so
+    a span of positions is a span of values [xs[start], xs[stop - 1]] and the actions of the
+    cluster are those with a value in it. Not decided where a border point is shared (sklearn
+    gives it to the cluster it numbers first)."""
+    start, stop, shared = ascending_spans(xs, eps, min_count)
+    n_cl = start.shape[0]
     if n_cl == 0:
         return True, fallback
-    v_lo = np.empty(n_cl)
-    v_hi = np.empty(n_cl)
-    for k in range(n_cl):
-        start = lo[c_first[k]]
-        if k > 0 and start < c_stop[k - 1]:
-            return False, fallback
-        v_lo[k], v_hi[k] = xs[start], xs[c_stop[k] - 1]
+    if shared:
+        return False, fallback
+    v_lo = xs[start]
+    v_hi = xs[stop - 1]
     sums = np.zeros(n_cl)
     members = np.zeros(n_cl, np.int64)
     for i in range(x.shape[0]):
@@ -388,26 +384,21 @@ def weigh_and_resample(rng: np.random.Generator, w_s: np.ndarray, w_d: np.ndarra
 @numba.njit(cache=True)
 def _command_ascending(x, dbscan_eps, min_count, fallback):
     """resample_select's last loop: :func:`select_action`'s command on ascending ``x`` with the
-    fast clusterer, without its labels. The clusters of :func:`ascending_labels` are spans of
-    positions, each starting where the one before ends at the latest (a shared border point
-    is the left one's), so each cluster's sum runs over its span in index order, as
+    fast clusterer, without its labels. The clusters of :func:`ascending_labels` are the spans
+    of :func:`ascending_spans`, so each cluster's sum runs over its span in index order, as
     ``np.bincount``'s over its labels; ``fallback`` without any cluster (or ``min_count`` < 0:
     no core point is possible)."""
     if min_count < 0:
         return fallback
-    lo, hi = neighbour_ranges(x, dbscan_eps)
-    c_first, c_stop, n_cl = _cluster_spans(lo, hi, min_count)
-    if n_cl == 0:
+    start, stop, _ = ascending_spans(x, dbscan_eps, min_count)
+    if start.shape[0] == 0:
         return fallback
     best = np.inf
-    end = 0
-    for k in range(n_cl):
-        start = max(lo[c_first[k]], end)
+    for k in range(start.shape[0]):
         total = 0.0
-        for q in range(start, c_stop[k]):
+        for q in range(start[k], stop[k]):
             total += x[q]
-        best = min(best, total / (c_stop[k] - start))
-        end = c_stop[k]
+        best = min(best, total / (stop[k] - start[k]))
     return best
 
 
