@@ -73,9 +73,14 @@ class Visibility:
         """
         pts = np.asarray(xy, dtype=float)
         flat = np.ascontiguousarray(pts.reshape(-1, 2))
-        seen = _visible(flat, float(self.sensor_xy[0]), float(self.sensor_xy[1]),
-                        self.bin_width_rad, self.n_bins, self.radius_m)
-        return seen.reshape(pts.shape[:-1])
+        return _visible(flat, *self.point_test).reshape(pts.shape[:-1])
+
+    @cached_property
+    def point_test(self) -> tuple[float, float, float, int, np.ndarray]:
+        """The arguments after the point of :func:`point_visible`, the test of :meth:`visible`
+        for compiled callers: the sensor's x and y, the bin width, the bin count, the radii."""
+        return (float(self.sensor_xy[0]), float(self.sensor_xy[1]), self.bin_width_rad,
+                int(self.n_bins), self.radius_m)
 
     def vertices(self) -> np.ndarray:
         """Star-polygon vertices (r_i, phi_i), (r_i, phi_{i+1}) per bin, shape (V, 2), m.

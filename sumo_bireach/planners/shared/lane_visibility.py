@@ -135,9 +135,8 @@ class _EdgeWindows:
     ds: float
 
     def edges(self, vis: Visibility) -> list[float]:
-        return _window_edges(self.pts, float(vis.sensor_xy[0]), float(vis.sensor_xy[1]),
-                             vis.bin_width_rad, vis.n_bins, vis.radius_m, self.k_start,
-                             self.k_end, self.s_before, self.first, self.ds).tolist()
+        return _window_edges(self.pts, *vis.point_test, self.k_start, self.k_end,
+                             self.s_before, self.first, self.ds).tolist()
 
 
 @numba.njit(cache=True)
