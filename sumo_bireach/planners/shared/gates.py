@@ -73,23 +73,13 @@ class Agents:
     # then moves as that vehicle's rear may, from rest at a up to v_cap (None: at its speed)
     phantom_start: tuple[float, float] | None = None
 
-    def phantom_front(self, t: np.ndarray) -> np.ndarray:
-        """The front of the phantom set at the times ``t``."""
-        if self.phantom_start is None:
-            return self.phantom_front_s + self.phantom_speed_mps * t
-        return observed_track((self.phantom_front_s, 0.0, *self.phantom_start), t)
-
 
 def observed_track(entry: tuple[float, ...], t: np.ndarray) -> np.ndarray:
     """An observed vehicle's centre at the times ``t`` (T,): at constant speed, or for an entry
-    (s, v, a, v_cap) speeding up at ``a`` from ``v`` to ``v_cap``."""
-    if len(entry) == 2:
-        s_o, v_o = entry
-        return s_o + v_o * t
-    s_o, v_o, a_o, cap = entry
-    t_up = max(cap - v_o, 0.0) / a_o
-    tt = np.minimum(t, t_up)
-    return s_o + v_o * tt + 0.5 * a_o * tt * tt + max(cap, v_o) * (t - tt)
+    (s, v, a, v_cap) speeding up at ``a`` from ``v`` to ``v_cap``; what :func:`plans_clear`'s
+    compiled loop computes (:func:`_tracks`)."""
+    row = tuple(entry) if len(entry) == 4 else (*entry, np.nan, np.nan)
+    return _tracks(np.array([row], dtype=float), np.require(t, float, ("C", "W")))[0]
 
 
 def gates_for_route(rm: RoadMap, route: Movement, ego_length_m: float, ego_width_m: float,
@@ -180,8 +170,8 @@ def plans_clear(s: np.ndarray, t: np.ndarray, gates: list[Gate] | tuple[Gate, ..
 
 @numba.njit(cache=True)
 def _track(s_o, v_o, a_o, cap, t):
-    """:func:`observed_track` of one entry at one time (``a_o`` NaN: constant speed), its
-    operations in its order."""
+    """:func:`observed_track` of one entry at one time: s + v·t for ``a_o`` NaN (constant
+    speed), else speeding up at a_o from v_o until ``cap``."""
     if a_o != a_o:
         return s_o + v_o * t
     t_up = max(cap - v_o, 0.0) / a_o
@@ -190,9 +180,20 @@ def _track(s_o, v_o, a_o, cap, t):
 
 
 @numba.njit(cache=True)
+def _tracks(tracks, t):
+    """The observed tracks (rows s, v, a, cap; a NaN: constant speed) at the times t (M, T)."""
+    track = np.empty((tracks.shape[0], t.shape[0]))
+    for m in range(tracks.shape[0]):
+        for q in range(t.shape[0]):
+            track[m, q] = _track(tracks[m, 0], tracks[m, 1], tracks[m, 2], tracks[m, 3], t[q])
+    return track
+
+
+@numba.njit(cache=True)
 def _fronts(sets, has, tracks, t):
-    """The phantom fronts at t[1:] (K, T - 1; -inf where nothing hides; Agents.phantom_front)
-    and the observed tracks at t (M, T)."""
+    """The phantom fronts at t[1:] (K, T - 1; -inf where nothing hides): front + speed·t, or
+    for a set waiting behind a standing vehicle (its row's a not NaN) that vehicle's rear from
+    rest at a up to its cap; and the observed tracks at t (M, T, :func:`_tracks`)."""
     n_t = t.shape[0]
     front = np.full((sets.shape[0], max(n_t - 1, 0)), -np.inf)
     for j in range(sets.shape[0]):
@@ -202,11 +203,7 @@ def _fronts(sets, has, tracks, t):
                     front[j, q] = sets[j, 0] + sets[j, 1] * t[q + 1]
                 else:
                     front[j, q] = _track(sets[j, 0], 0.0, sets[j, 2], sets[j, 3], t[q + 1])
-    track = np.empty((tracks.shape[0], n_t))
-    for m in range(tracks.shape[0]):
-        for q in range(n_t):
-            track[m, q] = _track(tracks[m, 0], tracks[m, 1], tracks[m, 2], tracks[m, 3], t[q])
-    return front, track
+    return front, _tracks(tracks, t)
 
 
 @numba.njit(cache=True)
