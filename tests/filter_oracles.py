@@ -9,6 +9,7 @@ import numpy as np
 from sumo_bireach.config import Clusterer, ObservedRule, Risk
 from sumo_bireach.planners.shared.dbscan1d import dbscan_1d, dbscan_1d_sklearn
 from sumo_bireach.planners.shared.desired import desired_for
+from sumo_bireach.planners.shared.conflicts import GRID_M
 from sumo_bireach.planners.shared.particles import (
     combined_weight,
     desired_weight,
@@ -74,6 +75,26 @@ def transition_numpy(rng, prev, n, std, uniform_fraction, a_min, a_max):
     return np.maximum(out, a_min, out=out)
 
 
+def pairs_numpy(geo, s):
+    """The (particle, zone) pairs of arc lengths ``s`` in a zone, as numpy: grid cell
+    k = trunc(s / GRID_M) clipped to the grid, the zones of cell k (the rows of a membership
+    matrix built from the geometry's lists) and the matching points interpolated within the
+    cell. Returns (the particles in a zone, per pair the index into them, the zone, the
+    matching point in cell coordinates)."""
+    nz = len(geo.zones)
+    member = np.zeros((geo.n_grid, nz), dtype=bool)
+    for k in range(geo.n_grid):
+        member[k, geo.zone_list[geo.zone_start[k]:geo.zone_start[k + 1]]] = True
+    x = np.asarray(s, dtype=float) * (1.0 / GRID_M)
+    k = np.clip(x.astype(np.int64), 0, geo.n_grid - 1)
+    frac = x - k
+    cand = np.flatnonzero(member[k].any(axis=1))
+    cc, jj = member[k[cand]].nonzero()
+    flat = k[cand][cc] * nz + jj
+    x_match = geo.dmatch_x[flat] * frac[cand][cc] + geo.match_x[flat]
+    return cand, cc, jj, x_match
+
+
 def step_numpy(reach, obs):
     """BidirectionalReachability.step as numpy arithmetic (the code its compiled loops
     replaced): the oracle of the compiled filter. Returns its outputs by name."""
@@ -99,11 +120,13 @@ def step_numpy(reach, obs):
                               bc.uniform_fraction, ec.accel_min_mps2, ec.accel_max_mps2)
     s_T, _ = frs_numpy(s0, v0, a, T, ec.speed_max_mps)
     w_s = np.ones(n)
-    cand, cc, jj, x_match = geo.pairs(s_T)
+    cand, cc, jj, x_match = pairs_numpy(geo, s_T)
     f = np.zeros(0)
     if len(cand):
         x0 = x_match - reach_x[cand][cc]
-        visible, cum = geo.cells(obs.visibility)
+        visible = obs.visibility.visible(geo.cell_xy) & geo.not_sentinel
+        cum = visible.cumsum(dtype=float)
+        cum -= visible
         f = _visible_fraction(visible, cum, geo.floor_x, jj, x0, x_match,
                               bc.risk is Risk.INITIAL_STATE)
         if obs.observed and bc.observed is ObservedRule.ARE_VEHICLES:

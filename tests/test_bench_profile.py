@@ -110,8 +110,8 @@ def test_profile_parts_are_non_negative_and_add_up_to_the_episodes():
     # a planner's own parts appear where it calls them, and only there
     bireach_parts = {p["part"] for p in by["bireach"]["parts"]}
     naive_parts = {p["part"] for p in by["naive"]["parts"]}
-    assert {"resample, select", "zone pairs", "closed-form FRS"} <= bireach_parts
-    assert not {"resample, select", "zone pairs", "closed-form FRS"} & naive_parts
+    assert {"resample, select", "FRS, zone pairs", "visible fraction"} <= bireach_parts
+    assert not {"resample, select", "FRS, zone pairs", "visible fraction"} & naive_parts
     assert by["bireach"]["ms_per_step"] > by["naive"]["ms_per_step"]
 
 

@@ -18,12 +18,12 @@ PKG = Path(sumo_bireach.__file__).parent
 
 # every module with compiled loops, and the loops the package calls from Python
 COMPILED = {
-    # (_np_min is compiled into _star, point_visible into _visible and _window_edges)
+    # (_np_min is compiled into _star, point_visible into _visible, _window_edges and
+    # _weigh_zones)
     "sumo_bireach.geometry.visibility": ("_star", "_visible"),
     "sumo_bireach.geometry.footprint": (),  # (rect_pair_overlaps: compiled into _overlap_hull)
-    "sumo_bireach.planners.shared.reachability": ("_pairs", "_visible_fraction",
-                                                  "_zone_weights", "_particle_states",
-                                                  "_on_boxes"),
+    # (_visible_fraction is compiled into _weigh_zones)
+    "sumo_bireach.planners.shared.reachability": ("_states_pairs", "_weigh_zones"),
     "sumo_bireach.planners.shared.particles": ("_transition", "_resample_counts",
                                                 "_command_ascending", "_lowest_mean",
                                                 "_command_of_sorted"),

@@ -30,7 +30,7 @@ import numpy as np
 
 from ...caches import cache
 from ...config import BireachConfig, Clusterer, Config, ObservedRule, Risk
-from ...geometry.visibility import Visibility
+from ...geometry.visibility import Visibility, point_visible
 from ...network import Movement, RoadMap
 from ..base import Command, Observation
 from .conflicts import GRID_M, ConflictZone, zones_for_route
@@ -64,9 +64,10 @@ class ReachGeometry:
       only over the window a hypothesis can reach (from ``reach_m`` upstream of the first
       matching point to the last one), all zones concatenated, each window followed by one
       invisible sentinel cell. Positions along a zone's movement are handled as "cell
-      coordinates" x = s/ds − first cell of the window + offset of the window. Per step, one
-      ``Visibility.visible`` call and one cumulative sum give the prefix sums; a hypothesis's two
-      ends lie in the same window, so the prefix offsets of the other windows cancel.
+      coordinates" x = s/ds − first cell of the window + offset of the window. Per step, the
+      visibility test of every cell's midpoint and one running count give the prefix sums; a
+      hypothesis's two ends lie in the same window, so the prefix offsets of the other windows
+      cancel.
     """
 
     def __init__(self, zones: tuple[ConflictZone, ...], route_length_m: float, ds_m: float,
@@ -104,9 +105,11 @@ class ReachGeometry:
             k = np.rint(np.asarray(z.ego_s) / GRID_M).astype(np.int64)
             member[np.clip(k, 0, g - 1), j] = True
             match_x[:, j] = np.interp(grid_s, z.ego_s, z.match_s) / ds - lo[j] + self.base[j]
-        # a position in cell k is in a zone when grid point k or k + 1 is (see above)
-        self.member2 = member[:-1] | member[1:]
-        self.any2 = self.member2.any(axis=1)
+        # a position in cell k is in a zone when grid point k or k + 1 is (see above); the
+        # zones of cell k are zone_list[zone_start[k]:zone_start[k + 1]], ascending
+        member2 = member[:-1] | member[1:]
+        self.zone_start = np.concatenate([[0], np.cumsum(member2.sum(axis=1))]).astype(np.int64)
+        self.zone_list = member2.nonzero()[1].astype(np.int64)
         self.match_x = match_x.ravel()
         dmatch = np.zeros_like(match_x)
         dmatch[:-1] = np.diff(match_x, axis=0)
@@ -119,80 +122,98 @@ class ReachGeometry:
         """Cell coordinates of zone jj back to arc lengths on its movement (m)."""
         return (x - self.base[jj] + self.lo[jj]) * self.ds
 
-    def pairs(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The (particle, zone) pairs of ego centre positions ``s`` (m) that lie in a zone.
+    def states_pairs(self, r: np.ndarray, a: np.ndarray, s_m: float, speed_mps: float,
+                     bc: BireachConfig, v_max: float,
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """SPEC §6.1-3 for one step's uniform draws ``r`` (4, n) and actions ``a``, in one
+        compiled pass. The rows of ``r`` become, in place, the initial arc length (m, a box
+        of ±``init_pos_m`` around ``s_m``), speed (±``init_speed_mps`` around ``speed_mps``),
+        the hypothetical other's speed v_o and the time T; the ego's arc length at T (FRS_e,
+        :func:`~sumo_bireach.planners.shared.particles.frs_const_accel`); v_o·T in cells;
+        and the (particle, zone) pairs of the arc lengths at T that lie in a zone.
 
         Returns:
-            (cand, cc, jj, x_match): the indices of the positions in some zone; per pair the
-            index into ``cand`` (ascending) and the zone; and the matching point in cell
-            coordinates.
+            (s_T (n,), reach_x (n,), and per pair: the particle (ascending), the zone and the
+            matching point in cell coordinates).
         """
-        return _pairs(np.asarray(s, dtype=float), 1.0 / GRID_M, self.n_grid, self.any2,
-                      self.member2, self.match_x, self.dmatch_x)
+        return _states_pairs(r, a, float(s_m), float(speed_mps), bc.init_pos_m,
+                             bc.init_speed_mps, bc.horizon_s, bc.other_speed_min_mps,
+                             bc.other_speed_max_mps, 1.0 / self.ds, v_max, 1.0 / GRID_M,
+                             self.n_grid, self.zone_start, self.zone_list, self.match_x,
+                             self.dmatch_x, len(self.zones))
 
-    def cells(self, vis: Visibility) -> tuple[np.ndarray, np.ndarray]:
-        """(visible per cell, exclusive prefix count of visible cells) at this step."""
-        visible = vis.visible(self.cell_xy)
-        visible &= self.not_sentinel
-        cum = visible.cumsum(dtype=float)
-        cum -= visible
-        return visible, cum
-
-    def observed_cells(self, observed, inflate_m: float) -> np.ndarray:
-        """Per cell: whether its midpoint lies on an observed vehicle's footprint inflated by
-        ``inflate_m`` on every side (sentinels never)."""
-        boxes = np.array([(veh.x_m, veh.y_m, np.cos(veh.heading_rad), np.sin(veh.heading_rad),
-                           0.5 * veh.length_m + inflate_m, 0.5 * veh.width_m + inflate_m)
-                          for veh in observed], dtype=float).reshape(-1, 6)
-        return _on_boxes(self.cell_xy, boxes, self.not_sentinel)
-
-    def zone_weights(self, cells: tuple[np.ndarray, np.ndarray], on_cells: np.ndarray | None,
-                     n: int, cand: np.ndarray, cc: np.ndarray, jj: np.ndarray,
-                     x_match: np.ndarray, reach_x: np.ndarray, initial_only: bool,
-                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """w_s of n particles from their (particle, zone) pairs (:meth:`pairs`), in one compiled
-        pass: each hypothesis starts ``reach_x`` cells upstream of its matching point, its
-        visible fraction (of [x0, x_match]; the indicator at x0 where that stretch is empty, or
-        everywhere with ``initial_only``), 0 where it starts on a cell flagged in ``on_cells``
-        (an observed vehicle, :meth:`observed_cells`; None: no such cell; below the window,
-        off the map, never), and a particle's w_s is the product over its pairs, in order (1
-        without any).
+    def zone_weights(self, vis: Visibility, boxes: np.ndarray | None, n: int, pi: np.ndarray,
+                     jj: np.ndarray, x_match: np.ndarray, reach_x: np.ndarray,
+                     initial_only: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        """w_s of n particles from their (particle, zone) pairs (:meth:`states_pairs`), in
+        one compiled pass: the visible cells at this step (a cell is visible when its midpoint
+        is, sentinels never) and their exclusive prefix counts; the cells on an observed
+        vehicle (midpoint within a footprint of ``boxes``, one row (x, y, cos, sin, half
+        length, half width) per vehicle, already inflated; None: no such vehicle); each
+        hypothesis starts ``reach_x`` cells upstream of its matching point, its visible
+        fraction (of [x0, x_match]; the indicator at x0 where that stretch is empty, or
+        everywhere with ``initial_only``), 0 where it starts on an observed vehicle's cell
+        (below the window, off the map, never), and a particle's w_s is the product over its
+        pairs, in order (1 without any).
 
         Returns:
-            (w_s (n,), the initial points x0 and the visible fractions f per pair).
+            (w_s (n,), the initial points x0 and the visible fractions f per pair, min w_s).
         """
-        visible, cum = cells
-        has_on = on_cells is not None
-        return _zone_weights(visible, cum, self.floor_x, on_cells if has_on else visible,
-                             has_on, n, cand, cc, jj, x_match, reach_x, initial_only)
+        has_on = boxes is not None
+        return _weigh_zones(self.cell_xy, self.not_sentinel, *vis.point_test, self.floor_x,
+                            boxes if has_on else _NO_BOXES, has_on, n, pi, jj, x_match,
+                            reach_x, initial_only)
+
+
+def observed_boxes(observed, inflate_m: float) -> np.ndarray:
+    """Per observed vehicle: (x, y, cos, sin, half length, half width) of its footprint
+    inflated by ``inflate_m`` on every side (m, rad)."""
+    return np.array([(veh.x_m, veh.y_m, np.cos(veh.heading_rad), np.sin(veh.heading_rad),
+                      0.5 * veh.length_m + inflate_m, 0.5 * veh.width_m + inflate_m)
+                     for veh in observed], dtype=float).reshape(-1, 6)
+
+
+_NO_BOXES = np.zeros((0, 6))
+_NO_BOXES.flags.writeable = False
 
 
 @numba.njit(cache=True)
-def _pairs(s, inv_grid, n_grid, any2, member2, match_x, dmatch_x):
-    """ReachGeometry.pairs' loop: grid cell k = trunc(s / GRID_M) clipped to the grid; per zone
-    of the cell, the matching point dmatch·(x - k) + match (cell coordinates)."""
-    n, nz = s.shape[0], member2.shape[1]
-    cand = np.empty(n, np.intp)
-    cc = np.empty(n * nz, np.intp)
+def _states_pairs(r, a, s_c, v_c, init_pos, init_speed, horizon, vo_min, vo_max, inv_ds, v_max,
+                  inv_grid, n_grid, zone_start, zone_list, match_x, dmatch_x, nz):
+    """ReachGeometry.states_pairs' loop. Per particle: the initial-state box and
+    :func:`frs_position` (the operations, in their order, of the numpy code they replaced);
+    then grid cell k = trunc(s_T / GRID_M) clipped to the grid and, per zone of the cell, the
+    matching point dmatch·(x - k) + match (cell coordinates)."""
+    n = r.shape[1]
+    s_T = np.empty(n)
+    reach_x = np.empty(n)
+    pi = np.empty(n * nz, np.intp)
     jj = np.empty(n * nz, np.intp)
     xm = np.empty(n * nz)
-    n_cand = n_pair = 0
+    pos2, pos0 = 2.0 * init_pos, s_c - init_pos
+    spd2, spd0 = 2.0 * init_speed, v_c - init_speed
+    vo_span = vo_max - vo_min
+    n_pair = 0
     for i in range(n):
-        x = s[i] * inv_grid
+        s0 = r[0, i] * pos2 + pos0
+        v0 = r[1, i] * spd2 + spd0
+        v_o = r[2, i] * vo_span + vo_min
+        T = r[3, i] * horizon
+        r[0, i], r[1, i], r[2, i], r[3, i] = s0, v0, v_o, T
+        reach_x[i] = (v_o * T) * inv_ds
+        s = frs_position(s0, v0, a[i], T, v_max)
+        s_T[i] = s
+        x = s * inv_grid
         k = min(max(np.int64(x), 0), n_grid - 1)
-        if not any2[k]:
-            continue
         frac = x - k
-        for j in range(nz):
-            if member2[k, j]:
-                flat = k * nz + j
-                cc[n_pair] = n_cand
-                jj[n_pair] = j
-                xm[n_pair] = dmatch_x[flat] * frac + match_x[flat]
-                n_pair += 1
-        cand[n_cand] = i
-        n_cand += 1
-    return cand[:n_cand].copy(), cc[:n_pair].copy(), jj[:n_pair].copy(), xm[:n_pair].copy()
+        for q in range(zone_start[k], zone_start[k + 1]):
+            j = zone_list[q]
+            flat = k * nz + j
+            pi[n_pair] = i
+            jj[n_pair] = j
+            xm[n_pair] = dmatch_x[flat] * frac + match_x[flat]
+            n_pair += 1
+    return s_T, reach_x, pi[:n_pair].copy(), jj[:n_pair].copy(), xm[:n_pair].copy()
 
 
 @numba.njit(cache=True)
@@ -223,110 +244,79 @@ def _visible_fraction(visible, cum, floor_x, jj, xa, xb, initial_only):
 
 
 @numba.njit(cache=True)
-def _on_boxes(cell_xy, boxes, not_sentinel):
-    """ReachGeometry.observed_cells' loop: per cell, whether its midpoint is within the half
-    length and half width (columns 4, 5) of a box centred at columns 0, 1 with heading cosine
-    and sine in columns 2, 3 (the numpy code's operations, in its order)."""
-    n = cell_xy.shape[0]
-    on = np.zeros(n, dtype=np.bool_)
-    for b in range(boxes.shape[0]):
-        x, y, c, s, half_l, half_w = boxes[b]
-        for i in range(n):
-            rx = cell_xy[i, 0] - x
-            ry = cell_xy[i, 1] - y
-            if abs(rx * c + ry * s) <= half_l and abs(ry * c - rx * s) <= half_w:
-                on[i] = True
-    for i in range(n):
-        on[i] = on[i] and not_sentinel[i]
-    return on
-
-
-@numba.njit(cache=True)
-def _zone_weights(visible, cum, floor_x, on_cells, has_on, n, cand, cc, jj, x_match, reach_x,
-                  initial_only):
-    """ReachGeometry.zone_weights' loop: x0 = x_match - reach_x of the pair's particle, the
-    visible fraction (:func:`_visible_fraction`), the observed rule (the cell of the clipped
-    initial point, if the point is not below its window) and the product per particle, as
-    ``np.multiply.reduceat``."""
+def _weigh_zones(cell_xy, not_sentinel, sx, sy, width, n_bins, radius, floor_x, boxes, has_on,
+                 n, pi, jj, x_match, reach_x, initial_only):
+    """ReachGeometry.zone_weights' loop: the visible cells (:func:`point_visible` of each
+    midpoint, sentinels never) and their exclusive prefix counts (as ``np.cumsum`` of the
+    flags, minus the flags); the cells on a box (midpoint within the half length and half
+    width of a box centred at columns 0, 1 with heading cosine and sine in columns 2, 3);
+    x0 = x_match - reach_x of the pair's particle, the visible fraction
+    (:func:`_visible_fraction`), the observed rule (the cell of the clipped initial point, if
+    the point is not below its window), the product per particle (as
+    ``np.multiply.reduceat``) and the least w_s (NaN if any is, as ``np.min``)."""
+    n_cell = cell_xy.shape[0]
+    visible = np.empty(n_cell, np.bool_)
+    cum = np.empty(n_cell)
+    count = 0.0
+    for c in range(n_cell):
+        v = not_sentinel[c] and point_visible(cell_xy[c, 0], cell_xy[c, 1], sx, sy, width,
+                                              n_bins, radius)
+        visible[c] = v
+        cum[c] = count
+        if v:
+            count += 1.0
     n_pair = jj.shape[0]
     x0 = np.empty(n_pair)
     for p in range(n_pair):
-        x0[p] = x_match[p] - reach_x[cand[cc[p]]]
+        x0[p] = x_match[p] - reach_x[pi[p]]
     f = _visible_fraction(visible, cum, floor_x, jj, x0, x_match, initial_only)
+    if has_on:
+        for p in range(n_pair):
+            a = x0[p]
+            a_cl = max(a, floor_x[jj[p]])
+            c = np.int64(a_cl)
+            if a >= a_cl and not_sentinel[c]:
+                rx0 = cell_xy[c, 0]
+                ry0 = cell_xy[c, 1]
+                for b in range(boxes.shape[0]):
+                    x, y, cs, sn, half_l, half_w = boxes[b]
+                    rx = rx0 - x
+                    ry = ry0 - y
+                    if abs(rx * cs + ry * sn) <= half_l and abs(ry * cs - rx * sn) <= half_w:
+                        f[p] = 0.0
+                        break
     w_s = np.ones(n)
     prev = -1
     for p in range(n_pair):
-        if has_on:
-            a = x0[p]
-            a_cl = max(a, floor_x[jj[p]])
-            if on_cells[np.int64(a_cl)] and a >= a_cl:
-                f[p] = 0.0
-        i = cand[cc[p]]
-        if cc[p] != prev:
+        i = pi[p]
+        if i != prev:
             w_s[i] = f[p]
-            prev = cc[p]
+            prev = i
         else:
             w_s[i] *= f[p]
-    return w_s, x0, f
-
-
-@numba.njit(cache=True)
-def _particle_states(r, a, s_c, v_c, init_pos, init_speed, horizon, vo_min, vo_max, inv_ds,
-                     v_max):
-    """particle_states' loop: the same operations, in the same order, as the numpy code it
-    replaced (the initial-state box, then :func:`frs_const_accel`)."""
-    n = r.shape[1]
-    s_T = np.empty(n)
-    reach_x = np.empty(n)
-    pos2, pos0 = 2.0 * init_pos, s_c - init_pos
-    spd2, spd0 = 2.0 * init_speed, v_c - init_speed
-    vo_span = vo_max - vo_min
+    w_min = np.inf
     for i in range(n):
-        s0 = r[0, i] * pos2 + pos0
-        v0 = r[1, i] * spd2 + spd0
-        v_o = r[2, i] * vo_span + vo_min
-        T = r[3, i] * horizon
-        r[0, i], r[1, i], r[2, i], r[3, i] = s0, v0, v_o, T
-        reach_x[i] = (v_o * T) * inv_ds
-        s_T[i] = frs_position(s0, v0, a[i], T, v_max)
-    return s_T, reach_x
-
-
-def particle_states(r: np.ndarray, a: np.ndarray, s_m: float, speed_mps: float,
-                    bc: BireachConfig, v_max: float, inv_ds: float,
-                    ) -> tuple[np.ndarray, np.ndarray]:
-    """SPEC §6.1-2 for one step's uniform draws ``r`` (4, n): rows become, in place, the
-    initial arc length (m, a box of ±``init_pos_m`` around ``s_m``), speed (±``init_speed_mps``
-    around ``speed_mps``), the hypothetical other's speed v_o and the time T; with the actions
-    ``a``, the ego's arc length at T (FRS_e, :func:`frs_const_accel`) and v_o·T in visibility
-    cells (``inv_ds`` = 1 / cell length).
-
-    Returns:
-        (s_T, reach_x), each (n,).
-    """
-    return _particle_states(r, a, float(s_m), float(speed_mps), bc.init_pos_m,
-                            bc.init_speed_mps, bc.horizon_s, bc.other_speed_min_mps,
-                            bc.other_speed_max_mps, inv_ds, v_max)
+        w = w_s[i]
+        if w != w:
+            w_min = w
+            break
+        w_min = min(w_min, w)
+    return w_s, x0, f, w_min
 
 
 def warm_up() -> None:
     """Load (or compile) the compiled loops with the argument types the filter passes."""
-    frozen = np.zeros(2), np.zeros((2, 1), dtype=bool), np.zeros(2, dtype=bool)
-    for arr in frozen:
+    table, cells, flags = np.zeros(2), np.zeros((2, 2)), np.zeros(2, dtype=bool)
+    starts = np.zeros(3, dtype=np.int64)
+    for arr in (table, cells, flags, starts):
         arr.flags.writeable = False  # as ReachGeometry's arrays
-    table, member2, any2 = frozen
-    _, _, jj, xm = _pairs(np.zeros(1), 1.0 / GRID_M, 2, any2, member2, table, table)
-    vis = np.zeros(2, dtype=bool)
-    for initial_only in (False, True):
-        _visible_fraction(vis, np.zeros(2), table, jj, xm, xm, initial_only)
-        for has_on in (False, True):
-            _zone_weights(vis, np.zeros(2), table, vis, has_on, 1, jj, jj, jj, xm, np.zeros(1),
-                          initial_only)
-    _particle_states(np.zeros((4, 1)), np.zeros(1), 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.0, 1.0,
-                     1.0)
-    cell_xy = np.zeros((2, 2))
-    cell_xy.flags.writeable = False
-    _on_boxes(cell_xy, np.zeros((1, 6)), any2)
+    _, reach_x, pi, jj, xm = _states_pairs(np.zeros((4, 1)), np.zeros(1), 0.0, 0.0, 0.0, 0.0,
+                                           1.0, 0.0, 1.0, 1.0, 1.0, 1.0 / GRID_M, 2, starts,
+                                           starts[:0], table, table, 1)
+    for has_on in (False, True):  # (table: read-only, as a Visibility's radii)
+        _weigh_zones(cells, flags, 0.0, 0.0, 1.0, 2, table, table,
+                     np.zeros((1, 6)) if has_on else _NO_BOXES, has_on, 1, pi, jj, xm, reach_x,
+                     False)
 
 
 @cache(maxsize=256)
@@ -436,25 +426,26 @@ class BidirectionalReachability:
         a = sample_actions(rng, self.prev_actions, n, bc.transition_std_mps2,
                            bc.uniform_fraction, a_min, a_max)
 
-        # 2. FRS_e; r becomes s0, v0, v_o and T in place
-        s_T, reach_x = particle_states(r, a, ego.s_m, ego.speed_mps, bc, ec.speed_max_mps,
-                                       1.0 / geo.ds)
+        # 2-3. FRS_e (r becomes s0, v0, v_o and T in place) and the conflict zones the
+        # particle's ego centre is in at T
+        s_T, reach_x, pi, jj, x_match = geo.states_pairs(r, a, ego.s_m, ego.speed_mps, bc,
+                                                          ec.speed_max_mps)
         T, v_o = r[3], r[2]
 
-        # 3-4. BRS_o in every conflict zone the particle reaches at T; w_s (eq. 10) is the
-        # product over those zones of the visible time fraction of the backward trajectory
-        cand, cc, jj, x_match = geo.pairs(s_T)
-        if len(cand):
-            on = (geo.observed_cells(obs.observed, bc.observed_inflate_m)
-                  if obs.observed and bc.observed is ObservedRule.ARE_VEHICLES else None)
-            w_s, x0, f = geo.zone_weights(geo.cells(obs.visibility), on, n, cand, cc, jj,
-                                          x_match, reach_x, bc.risk is Risk.INITIAL_STATE)
-            brs = (jj, cand[cc], x0, f)
+        # 3-4. BRS_o in every such zone; w_s (eq. 10) is the product over those zones of the
+        # visible time fraction of the backward trajectory
+        if len(pi):
+            boxes = (observed_boxes(obs.observed, bc.observed_inflate_m)
+                     if obs.observed and bc.observed is ObservedRule.ARE_VEHICLES else None)
+            w_s, x0, f, w_min = geo.zone_weights(obs.visibility, boxes, n, pi, jj, x_match,
+                                                 reach_x, bc.risk is Risk.INITIAL_STATE)
+            brs = (jj, pi, x0, f)
+            risk = 1.0 - w_min
         else:
             w_s = np.ones(n)
             e = np.zeros(0, dtype=np.int64)
             brs = (e, e, np.zeros(0), np.zeros(0))
-        risk = 1.0 - float(w_s.min())
+            risk = 0.0
 
         # 5-7. weights (eqs. 11, 12), resampling (sorted, so that DBSCAN sorts nothing: the
         # resampled set is exchangeable) and selection
