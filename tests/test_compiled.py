@@ -24,7 +24,7 @@ COMPILED = {
     "sumo_bireach.geometry.footprint": (),  # (rect_pair_overlaps: compiled into _overlap_hull)
     # (_visible_fraction is compiled into _weigh_zones)
     "sumo_bireach.planners.shared.reachability": ("_states_pairs", "_weigh_zones"),
-    "sumo_bireach.planners.shared.particles": ("_transition", "_resample_counts",
+    "sumo_bireach.planners.shared.particles": ("_transition", "_weigh_resample",
                                                 "_command_ascending", "_lowest_mean",
                                                 "_command_of_sorted"),
     # (neighbour_ranges and its within_bound are compiled into both)

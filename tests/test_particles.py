@@ -295,8 +295,8 @@ def test_resample_select_equals_the_numpy_chain_bit_for_bit(case):
                                   "fewer than n"])
 def test_weigh_and_resample_equals_combined_weight_and_resample(case):
     """occluded-particles' compiled weighing and resampling gives combined_weight's weights
-    and resample's indices (as copies per particle) bit for bit, and takes the same one draw
-    from the generator."""
+    and the actions at resample's indices bit for bit, and takes the same one draw from the
+    generator."""
     rng = np.random.default_rng(12)
     for _ in range(10):
         m = 2000 if case != "fewer than n" else int(rng.integers(20, 1500))
@@ -318,9 +318,10 @@ def test_weigh_and_resample_equals_combined_weight_and_resample(case):
         with np.errstate(invalid="ignore"):
             want_w = combined_weight(w_s, w_d, 1e-3)
             want_idx = resample(want_rng, want_w, n)
-        got_w, counts = weigh_and_resample(got_rng, w_s, w_d, 1e-3, 1.0 - float(w_s.min()), n)
+        got_w, got_a = weigh_and_resample(got_rng, a, w_s, w_d, 1e-3, 1.0 - float(w_s.min()),
+                                          n)
         assert _same(got_w, want_w)
-        assert np.array_equal(np.arange(m).repeat(counts), want_idx)
+        assert _same(got_a, a[want_idx])
         assert got_rng.random() == want_rng.random()  # the same draws taken
 
 

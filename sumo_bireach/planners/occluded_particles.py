@@ -387,8 +387,7 @@ class OccludedParticlesPlanner(Planner):
 
         w_d = desired_weight(a, u_d, bcfg.sigma_u_mps2)
         risk = float(1.0 - w_s.min())
-        _, counts = weigh_and_resample(rng, w_s, w_d, bcfg.epsilon, risk, n)
-        actions = a.repeat(counts)
+        _, actions = weigh_and_resample(rng, a, w_s, w_d, bcfg.epsilon, risk, n)
         self._prev_actions = actions
         accel = select_command(actions, bcfg.dbscan_eps_mps2, bcfg.dbscan_min_fraction,
                                bcfg.clusterer, risk > 0.0, u_d, a_min)

@@ -138,24 +138,25 @@ def sample_actions(rng: np.random.Generator, prev_actions: np.ndarray | None, n:
         prev = prev[((np.arange(n) + rng.random()) * (len(prev) / n)).astype(np.int64)]
     out = rng.standard_normal(n)
     n_u = min(n, round(uniform_fraction * n))
-    offset, uniform = (rng.random(), rng.uniform(a_min, a_max, n_u)) if n_u else (0.0, out[:0])
+    offset, uniform = (rng.random(), rng.random(n_u)) if n_u else (0.0, out[:0])
     return _transition(out, prev, float(std), offset, uniform, n / max(n_u, 1), float(a_min),
-                       float(a_max), float(a_max - a_min))
+                       float(a_max), float(a_max) - float(a_min))
 
 
 @numba.njit(cache=True)
 def _transition(out, prev, std, offset, uniform, spacing, a_min, a_max, width):
     """sample_actions' arithmetic on its draws, in place on ``out`` (the normal draws): the
-    same operations in the same order as the numpy code it replaced. The uniform draws go to
-    positions trunc((k + offset)·spacing); then each action is reflected at the bounds: a +
-    |..| folds what fell below a_min back up, a_max − |..| what rose above a_max back down.
-    Clipping instead would pile up atoms at the bounds, which DBSCAN would then find as
-    clusters."""
+    same operations in the same order as the numpy code it replaced. The uniform draws
+    ``uniform`` in [0, 1) become a_min + width·u (``Generator.uniform``'s arithmetic on the
+    same draws) at positions trunc((k + offset)·spacing); then each action is reflected at the
+    bounds: a + |..| folds what fell below a_min back up, a_max − |..| what rose above a_max
+    back down. Clipping instead would pile up atoms at the bounds, which DBSCAN would then find
+    as clusters."""
     n = out.shape[0]
     for i in range(n):
         out[i] = out[i] * std + prev[i]
     for k in range(uniform.shape[0]):
-        out[np.int64((k + offset) * spacing)] = uniform[k]
+        out[np.int64((k + offset) * spacing)] = a_min + width * uniform[k]
     for i in range(n):
         x = abs(abs(out[i] - a_min) - width)
         out[i] = np_maximum(a_max - x, a_min)
@@ -327,9 +328,10 @@ def _command_of_sorted(x, xs, eps, min_count, fallback):
 
 
 @numba.njit(cache=True)
-def _resample_counts(w_s, w_d, eps, risk_term, u, n):
-    """weigh_and_resample's loop: :func:`combined_weight` and :func:`resample`'s copies of
-    each particle, the same operations in the same order (np.cumsum adds in index order)."""
+def _weigh_resample(a, w_s, w_d, eps, risk_term, u, n):
+    """weigh_and_resample's loop: :func:`combined_weight`, and :func:`resample`'s copies of
+    each particle's action ``a``, the same operations in the same order (np.cumsum adds in
+    index order), the copies in index order (as ``a.repeat(counts)``)."""
     m = w_s.shape[0]
     w = np.empty(m)
     c = np.empty(m)
@@ -355,30 +357,33 @@ def _resample_counts(w_s, w_d, eps, risk_term, u, n):
             total = float(m)
     # ceil(c_i·n/total − u) differenced, the last one exactly n (see resample)
     scale = n / total
-    counts = np.empty(m, np.int64)
+    out = np.empty(n)
     prev = 0
     for i in range(m):
         k = n if i == m - 1 else np.int64(np.ceil(c[i] * scale - u))
         k = min(max(k, 0), n)
-        counts[i] = k - prev
-        prev = k
-    return w, counts
+        ai = a[i]
+        for q in range(prev, k):
+            out[q] = ai
+        prev = max(prev, k)
+    return w, out
 
 
-def weigh_and_resample(rng: np.random.Generator, w_s: np.ndarray, w_d: np.ndarray, eps: float,
-                       risk: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+def weigh_and_resample(rng: np.random.Generator, a: np.ndarray, w_s: np.ndarray,
+                       w_d: np.ndarray, eps: float, risk: float, n: int,
+                       ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`combined_weight` and :func:`resample` (its one uniform draw from ``rng``) in one
     compiled loop that gives the same numbers; ``risk`` is 1 − min w_s, as the caller has it.
 
     Returns:
-        (the weights w (M,), how many of the n resampled particles are copies of each (M,));
-        ``np.arange(M).repeat(counts)`` are :func:`resample`'s indices.
+        (the weights w (M,), the n resampled actions: :func:`resample`'s indices into ``a``
+        (M,), in their (ascending) order).
     """
     w_s = np.asarray(w_s, dtype=float)
     if len(w_s) == 0:
         raise ValueError("cannot resample from zero particles")
-    return _resample_counts(w_s, np.asarray(w_d, dtype=float), float(eps), (1.0 - eps) * risk,
-                            rng.random(), int(n))
+    return _weigh_resample(np.asarray(a, dtype=float), w_s, np.asarray(w_d, dtype=float),
+                           float(eps), (1.0 - eps) * risk, rng.random(), int(n))
 
 
 @numba.njit(cache=True)
@@ -457,9 +462,10 @@ def resample_select(a: np.ndarray, w_s: np.ndarray, w_d: np.ndarray, eps: float,
     n = len(a)
     if n == 0:
         raise ValueError("cannot resample from zero particles")
-    w, counts = _resample_counts(np.asarray(w_s, dtype=float), np.asarray(w_d, dtype=float),
-                                 float(eps), (1.0 - eps) * risk, float(u), n)
-    resampled = np.sort(a.repeat(counts))
+    w, resampled = _weigh_resample(a, np.asarray(w_s, dtype=float),
+                                   np.asarray(w_d, dtype=float), float(eps), (1.0 - eps) * risk,
+                                   float(u), n)
+    resampled.sort()
     min_count = min_core_count(n, min_fraction * n)
     accel = _command_ascending(resampled, float(dbscan_eps),
                                -1 if min_count is None else min_count,
