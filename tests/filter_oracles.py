@@ -7,9 +7,9 @@ from __future__ import annotations
 import numpy as np
 
 from sumo_bireach.config import Clusterer, ObservedRule, Risk
+from sumo_bireach.planners.shared.conflicts import GRID_M
 from sumo_bireach.planners.shared.dbscan1d import dbscan_1d, dbscan_1d_sklearn
 from sumo_bireach.planners.shared.desired import desired_for
-from sumo_bireach.planners.shared.conflicts import GRID_M
 from sumo_bireach.planners.shared.particles import (
     combined_weight,
     desired_weight,

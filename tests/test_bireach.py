@@ -372,3 +372,28 @@ def test_the_compiled_filter_equals_the_numpy_code_bit_for_bit(rm, cfg):
         assert res.row["error"] == ""
     assert seen["steps"] > 200 and seen["observed"] > 20 and seen["pairs"] > 50
     assert seen["diff"] == []
+
+
+@pytest.mark.unit
+def test_the_observed_rule_holds_on_the_initial_cell_and_never_below_the_window(rm_open, cfg):
+    """zone_weights on a real geometry, nothing hidden: a hypothesis that starts on the first
+    cell of a zone's window, under an observed vehicle's box, IS that vehicle (w_s = 0); one
+    that starts below the window (as only one off the map can: the window reaches v_o·T
+    upstream) takes the window's first cell only as the start of its prefix sums, not as its
+    initial cell, so the box leaves it alone; so does one that starts beyond the box."""
+    planner = BireachPlanner(cfg, rm_open, rm_open.movements[ROUTE], np.random.default_rng(0))
+    geo = planner._reach.geometry
+    obs = _observation(rm_open, ROUTE, 99.0, 3.0, None)
+    j = 1
+    fx = geo.floor_x[j]
+    x_match = np.full(3, fx + 30.0)
+    reach_x = np.array([35.0, 29.6, 12.0])  # x0: 5 cells below the window, in cell 0, cell 18
+    pi, jj = np.arange(3), np.full(3, j)
+    cx, cy = geo.cell_xy[int(fx)]
+    box = np.array([[cx + 50.0, cy, 1.0, 0.0, 0.6, 0.6],  # a vehicle elsewhere
+                    [cx, cy, 1.0, 0.0, 0.6, 0.6]])  # covers cell 0's midpoint only
+    free = geo.zone_weights(obs.visibility, None, 3, pi, jj, x_match, reach_x, False)
+    on = geo.zone_weights(obs.visibility, box, 3, pi, jj, x_match, reach_x, False)
+    assert np.all(free[0] > 0.0)
+    np.testing.assert_array_equal(on[0], [free[0][0], 0.0, free[0][2]])
+    assert on[3] == 0.0 and free[3] == min(free[0])
