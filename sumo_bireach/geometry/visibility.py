@@ -76,11 +76,12 @@ class Visibility:
         return _visible(flat, *self.point_test).reshape(pts.shape[:-1])
 
     @cached_property
-    def point_test(self) -> tuple[float, float, float, int, np.ndarray]:
+    def point_test(self) -> tuple[float, float, float, int, np.ndarray, float]:
         """The arguments after the point of :func:`point_visible`, the test of :meth:`visible`
-        for compiled callers: the sensor's x and y, the bin width, the bin count, the radii."""
+        for compiled callers: the sensor's x and y, the bin width, the bin count, the radii and
+        the largest of them."""
         return (float(self.sensor_xy[0]), float(self.sensor_xy[1]), self.bin_width_rad,
-                int(self.n_bins), self.radius_m)
+                int(self.n_bins), self.radius_m, float(self.radius_m.max()))
 
     def vertices(self) -> np.ndarray:
         """Star-polygon vertices (r_i, phi_i), (r_i, phi_{i+1}) per bin, shape (V, 2), m.
@@ -203,14 +204,17 @@ def warm_up() -> None:
 
 
 @numba.njit(cache=True)
-def point_visible(x, y, sx, sy, width, n_bins, radius):
+def point_visible(x, y, sx, sy, width, n_bins, radius, r_max):
     """Visibility.visible for one point (x, y), the sensor at (sx, sy), for compiled callers:
     visible when its distance from the sensor is below the radius of its angular bin
     floor((atan2(dy, dx) + pi) / width) mod B (atan2 may return +pi exactly, which is bin 0's
-    start); a NaN point is not."""
+    start); a NaN point is not. ``r_max`` is the largest radius: a point at least that far
+    is hidden whatever its bin, so its angle is not computed."""
     dx = x - sx
     dy = y - sy
     dist = math.hypot(dx, dy)
+    if dist >= r_max:
+        return False
     pos = (math.atan2(dy, dx) + np.pi) / width
     if not (dist == dist and pos == pos):
         return False
@@ -218,11 +222,11 @@ def point_visible(x, y, sx, sy, width, n_bins, radius):
 
 
 @numba.njit(cache=True)
-def _visible(xy, sx, sy, width, n_bins, radius):
+def _visible(xy, sx, sy, width, n_bins, radius, r_max):
     """Visibility.visible's loop: :func:`point_visible` of each point."""
     out = np.empty(xy.shape[0], np.bool_)
     for i in range(xy.shape[0]):
-        out[i] = point_visible(xy[i, 0], xy[i, 1], sx, sy, width, n_bins, radius)
+        out[i] = point_visible(xy[i, 0], xy[i, 1], sx, sy, width, n_bins, radius, r_max)
     return out
 
 

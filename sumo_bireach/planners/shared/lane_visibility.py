@@ -140,7 +140,8 @@ class _EdgeWindows:
 
 
 @numba.njit(cache=True)
-def _window_edges(pts, sx, sy, width, n_bins, radius, k_start, k_end, s_before, first, ds):
+def _window_edges(pts, sx, sy, width, n_bins, radius, r_max, k_start, k_end, s_before, first,
+                  ds):
     """_EdgeWindows.edges' loop: per window, the end of its last hidden cell (the cells' midpoints
     ``pts``, from ``first`` on, tested with :func:`point_visible` from the last cell back, so
     only until the first hidden one), capped at s_before; the window's start when all of it is
@@ -154,7 +155,7 @@ def _window_edges(pts, sx, sy, width, n_bins, radius, k_start, k_end, s_before, 
         out[w] = k_start[w] * ds
         for q in range(n - 1, -1, -1):
             c = first[w] + q
-            if not point_visible(pts[c, 0], pts[c, 1], sx, sy, width, n_bins, radius):
+            if not point_visible(pts[c, 0], pts[c, 1], sx, sy, width, n_bins, radius, r_max):
                 out[w] = np_minimum((k_start[w] + q + 1) * ds, s_before[w])
                 break
     return out
@@ -166,7 +167,7 @@ def warm_up() -> None:
     pts, radius = np.zeros((1, 2)), np.ones(8)
     for arr in (k0, k1, s, pts, radius):
         arr.flags.writeable = False  # as _EdgeWindows and Visibility hold them
-    _window_edges(pts, 1.0, 0.0, 2.0 * np.pi / 8, 8, radius, k0, k1, s, k0, 0.5)
+    _window_edges(pts, 1.0, 0.0, 2.0 * np.pi / 8, 8, radius, 1.0, k0, k1, s, k0, 0.5)
 
 
 @cache(maxsize=1024)

@@ -244,8 +244,8 @@ def _visible_fraction(visible, cum, floor_x, jj, xa, xb, initial_only):
 
 
 @numba.njit(cache=True)
-def _weigh_zones(cell_xy, not_sentinel, sx, sy, width, n_bins, radius, floor_x, boxes, has_on,
-                 n, pi, jj, x_match, reach_x, initial_only):
+def _weigh_zones(cell_xy, not_sentinel, sx, sy, width, n_bins, radius, r_max, floor_x, boxes,
+                 has_on, n, pi, jj, x_match, reach_x, initial_only):
     """ReachGeometry.zone_weights' loop: the visible cells (:func:`point_visible` of each
     midpoint, sentinels never) and their exclusive prefix counts (as ``np.cumsum`` of the
     flags, minus the flags); the cells on a box (midpoint within the half length and half
@@ -260,7 +260,7 @@ def _weigh_zones(cell_xy, not_sentinel, sx, sy, width, n_bins, radius, floor_x, 
     count = 0.0
     for c in range(n_cell):
         v = not_sentinel[c] and point_visible(cell_xy[c, 0], cell_xy[c, 1], sx, sy, width,
-                                              n_bins, radius)
+                                              n_bins, radius, r_max)
         visible[c] = v
         cum[c] = count
         if v:
@@ -314,7 +314,7 @@ def warm_up() -> None:
                                            1.0, 0.0, 1.0, 1.0, 1.0, 1.0 / GRID_M, 2, starts,
                                            starts[:0], table, table, 1)
     for has_on in (False, True):  # (table: read-only, as a Visibility's radii)
-        _weigh_zones(cells, flags, 0.0, 0.0, 1.0, 2, table, table,
+        _weigh_zones(cells, flags, 0.0, 0.0, 1.0, 2, table, 1.0, table,
                      np.zeros((1, 6)) if has_on else _NO_BOXES, has_on, 1, pi, jj, xm, reach_x,
                      False)
 
