@@ -111,7 +111,8 @@ def run_scenario(target: str | Path, *, planner: str = "bireach", seed: int = 0,
     sc, rm, cfg, plan = prepare_run(target, seed, index, cfg, planner,
                                     config_file=None if user is not None else config,
                                     config_sets=tuple(config_sets), user_config=user)
-    return run_episode(rm, sc, planner, cfg, record=record, feasible=feasible_text(plan))
+    return run_episode(rm, sc, planner, cfg, record=record, feasible=feasible_text(plan),
+                       scenario_plan=plan)
 
 
 def run_sweep(paths: Sequence[str | Path] | str | Path, *, scenarios: int,

@@ -208,11 +208,15 @@ def test_a_start_inside_an_other_is_infeasible_at_step_zero(rm, cfg):
 
 @pytest.mark.sumo
 def test_feasibility_row(rm, cfg):
-    row = compute_feasibility(rm, _scenario(rm, 97.3, 12.0, 0.8), cfg)
+    row, plan = compute_feasibility(rm, _scenario(rm, 97.3, 12.0, 0.8), cfg)
     assert row["feasible"] == "false" and row["blockers"] == "o0" and row["error"] == ""
-    row = compute_feasibility(rm, _scenario(rm, 50.0, 8.0, 4.0), cfg)
+    assert not plan.feasible and plan.obstacles is None  # the grid stays in the worker
+    sc = _scenario(rm, 50.0, 8.0, 4.0)
+    row, plan = compute_feasibility(rm, sc, cfg)
     assert row["feasible"] == "true" and row["plan_ends"] == "goal"
     assert float(row["plan_time_to_goal_s"]) > 5.0
+    full = scenario_plan(rm, sc, cfg)
+    assert np.array_equal(plan.accels, full.accels) and np.array_equal(plan.d, full.d)
 
 
 @pytest.mark.slow
@@ -234,3 +238,50 @@ def test_invariants_over_every_committed_network(tmp_path, cfg):
         runs = list(csv.DictReader(fh))
     assert len(runs) == 2 * len(feas)
     check_oracle_invariants(feas, runs)
+
+
+@pytest.mark.sumo
+def test_the_oracle_drives_the_scenario_plan_and_a_sweep_searches_it_once(tmp_path, rm, cfg,
+                                                                          monkeypatch):
+    """The oracle's commands are the plan of the scenario's own feasibility search, step by
+    step; a sweep's feasibility phase hands that plan to the oracle's runs (and to no other
+    planner's), which then search nothing, with the same row as a run that searches it."""
+    import sumo_bireach.runner.episode.loop as loop
+    from sumo_bireach.records import strip_timing
+    from sumo_bireach.runner.sweep.executors import RunTask, execute
+    from sumo_bireach.runner.sweep.sweep import find_networks, run_sweep
+
+    sent = []
+
+    class InProcess:  # the executor's interface, in this process
+        def run(self, tasks):
+            for t in tasks:
+                sent.append(t)
+                yield execute(t, cfg)
+
+    searches = []
+    search = loop.plan_from
+    monkeypatch.setattr(loop, "plan_from", lambda *a, **k: searches.append(1) or search(*a, **k))
+    nets = find_networks([ROOT / "networks" / "synthetic"])
+    res = run_sweep(nets, ["naive", "oracle"], 2, 0, tmp_path / "both", cfg, executor=InProcess(),
+                    progress=False)
+    assert res.errors == 0 and len(searches) == 2  # one search per scenario, none in the runs
+    runs = [t for t in sent if isinstance(t, RunTask)]
+    assert len(runs) == 4 and all((t.plan is not None) == (t.planner == "oracle") for t in runs)
+    del sent[:]
+    run_sweep(nets, ["naive"], 2, 0, tmp_path / "naive", cfg, executor=InProcess(),
+              progress=False)
+    assert all(t.plan is None for t in sent if isinstance(t, RunTask))
+    for t in runs[1::2]:
+        del searches[:]
+        given = execute(t, cfg).row
+        assert searches == [] and given["error"] == ""
+        own = execute(RunTask(t.network, t.network_path, t.index, 0, "oracle", t.feasible),
+                      cfg).row
+        assert searches == [1]  # without the plan, the run searches it
+        assert strip_timing([given]) == strip_timing([own])
+    plan = runs[1].plan
+    res = run_episode(rm, generate_scenario(rm, 0, 0, cfg), "oracle", cfg, record=True,
+                      scenario_plan=plan)
+    accels = [st.command.accel_mps2 for st in res.steps]
+    np.testing.assert_array_equal(accels, plan.accels[:len(accels)])

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import time
 from abc import ABC, abstractmethod
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -85,6 +85,18 @@ class Observation:
     observed: tuple[VehicleObs, ...]
     truth: tuple[TrueVehicle, ...] | None = None
     goal_front_s_m: float | None = None  # where the ego's front must get to on its route
+    # (with the truth) the scenario's plan, made when first read: see scenario_plan
+    plan_source: Callable[[], Any] | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def scenario_plan(self) -> Any:
+        """For planners that see the truth: the exact oracle's search from the scenario's own
+        start (t = 0), the plan (:class:`~sumo_bireach.planners.shared.st_search.Plan`) whose
+        verdict is the scenario's ``feasible``
+        (:func:`~sumo_bireach.planners.shared.st_search.plan_from`); searched once per episode
+        when first read, or given by the sweep, which searched it already. None without the
+        truth, or under reacting traffic (no search can know the others' futures)."""
+        return self.plan_source() if self.plan_source is not None else None
 
 
 @dataclass(frozen=True)

@@ -1,14 +1,16 @@
 """The exact oracle reference (SPEC §7): it sees every vehicle's true route, start and constant
 speed, so it knows the future, and drives the soonest collision-free plan to the goal.
 
-At its first step it searches the ego's speed profiles over the whole episode
-(:func:`~sumo_bireach.planners.shared.st_search.search`: accelerations held for one step, exact
-kinematics, the episode's footprints and overlap test with a small margin) and then executes the
-plan step by step. Should the measured state ever leave the plan (it does not: the model is
-SUMO's own kinematics), it searches again from there. Where no plan reaches the goal it drives the
-one that stays collision-free longest. The same search, run on a scenario before any planner
-drives it, says whether the scenario is ``feasible``
-(:func:`~sumo_bireach.planners.shared.st_search.plan_from`).
+It drives the scenario's plan: the search of the ego's speed profiles over the whole episode
+from the scenario's start (:func:`~sumo_bireach.planners.shared.st_search.search`:
+accelerations held for one step, exact kinematics, the episode's footprints and overlap test with
+a small margin), the same search that says whether the scenario is ``feasible``
+(:func:`~sumo_bireach.planners.shared.st_search.plan_from`), so a sweep, which has made it
+already, hands it over (``Observation.scenario_plan``), and the oracle drives exactly the plan
+that its verdict is. It executes the plan step by step. Should the measured state ever leave
+the plan by more than SUMO's rounding (it does not: the model is SUMO's own kinematics), it
+searches again from there. Where no plan reaches the goal it drives the one that stays
+collision-free longest.
 """
 
 from __future__ import annotations
@@ -40,6 +42,8 @@ class OraclePlanner(Planner):
                          obs.ego.length_m, obs.ego.width_m)
 
     def _plan(self, obs: Observation) -> Command:
+        if self.plan_ is None:
+            self.plan_ = obs.scenario_plan  # None outside an episode of a scenario: search
         plan = self.plan_
         k = plan.state_at(obs.t_s) if plan is not None else None
         if plan is not None and k is not None:

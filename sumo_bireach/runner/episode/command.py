@@ -145,7 +145,8 @@ def run_command(target: str | Path, config: Config, *, planner: str, seed: int, 
     with tempfile.TemporaryDirectory(prefix="sumo-bireach-export-") as tmp:
         extra = fcd_args(Path(tmp) / FCD_FILE) if outputs.export_sumo else ()
         result = run_episode(rm, sc, planner, config, record=outputs.record,
-                             feasible=feasible_text(plan), sumo_extra_args=extra)
+                             feasible=feasible_text(plan), sumo_extra_args=extra,
+                             scenario_plan=plan)
         row = result.row
         if as_json:
             print(json.dumps(row, sort_keys=False))

@@ -13,6 +13,7 @@ import csv
 import io
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -20,9 +21,9 @@ from ... import __version__
 from ...config import Config, TrafficModel
 from ...errors import InputError
 from ...network import RoadMap
-from ...planners.shared.st_search import Plan, plan_from
+from ...planners.shared.st_search import Plan
 from ...scenario import Scenario
-from .loop import scenario_truth
+from .loop import scenario_plan
 from .rows import error_text
 
 FEASIBILITY_CSV = "feasibility.csv"
@@ -45,14 +46,6 @@ def check_oracle(planners, config: Config) -> None:
     if "oracle" in planners and not applies(config):
         raise InputError('the oracle knows the others\' futures only with traffic.model = '
                          '"constant" (under "sumo" they react to the ego)')
-
-
-def scenario_plan(rm: RoadMap, sc: Scenario, config: Config) -> Plan:
-    """The oracle's plan for the whole scenario from its start (t = 0)."""
-    route = rm.movements[sc.ego.movement_id]
-    return plan_from(config, rm, route, scenario_truth(sc, config), sc.ego.start_front_s_m,
-                     sc.ego.speed_mps, 0.0, sc.ego.goal_front_s_m, config.ego.length_m,
-                     config.ego.width_m)
 
 
 def feasibility_plan(rm: RoadMap, sc: Scenario, config: Config, *, warn: bool = True
@@ -91,17 +84,21 @@ def feasibility_row(network: str, index: int, root_seed: int, config: Config,
     return row
 
 
-def compute_feasibility(rm: RoadMap, sc: Scenario, config: Config) -> dict[str, Any]:
-    """The feasibility row of one scenario; never raises (a failure is the row's error)."""
+def compute_feasibility(rm: RoadMap, sc: Scenario, config: Config
+                        ) -> tuple[dict[str, Any], Plan | None]:
+    """The feasibility row of one scenario and its plan, without the obstacle grid (what the
+    oracle drives: see :attr:`~sumo_bireach.planners.base.Observation.scenario_plan`); never
+    raises (a failure is the row's error, and the plan None)."""
     w0 = time.perf_counter()
     try:
         plan = scenario_plan(rm, sc, config)
-        return feasibility_row(sc.network, sc.index, sc.root_seed, config, plan)
+        row = feasibility_row(sc.network, sc.index, sc.root_seed, config, plan)
+        return row, replace(plan, obstacles=None)
     except Exception as exc:  # noqa: BLE001 - one bad scenario never stops a sweep
         row = feasibility_row(sc.network, sc.index, sc.root_seed, config,
                               error=f"{type(exc).__name__}: {exc}")
         row["search_ms"] = round((time.perf_counter() - w0) * 1e3, 3)
-        return row
+        return row, None
 
 
 def format_feasibility(row: dict[str, Any]) -> str:

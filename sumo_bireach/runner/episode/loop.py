@@ -21,13 +21,14 @@ from typing import Any
 import numpy as np
 import shapely
 
-from ...config import Config
+from ...config import Config, TrafficModel
 from ...errors import BireachError
 from ...geometry.footprint import corners_of_poses, overlap_matrix
 from ...geometry.visibility import Visibility, compute_visibility
 from ...network import RoadMap
 from ...planners.base import Command, EgoObs, Observation, TrueVehicle, VehicleObs
 from ...planners.registry import planner_class, planner_source
+from ...planners.shared.st_search import Plan, plan_from
 from ...records import RESULT_COLUMNS
 from ...scenario import Scenario, validate_scenario
 from ...sim.session import SumoSession, VehicleState, WorldSnapshot
@@ -144,6 +145,15 @@ def scenario_truth(scenario: Scenario, config: Config, snap: WorldSnapshot | Non
     return tuple(out)
 
 
+def scenario_plan(rm: RoadMap, sc: Scenario, config: Config) -> Plan:
+    """The oracle's plan for the whole scenario from its start (t = 0): the feasibility search
+    (:mod:`~sumo_bireach.runner.episode.feasibility`)."""
+    route = rm.movements[sc.ego.movement_id]
+    return plan_from(config, rm, route, scenario_truth(sc, config), sc.ego.start_front_s_m,
+                     sc.ego.speed_mps, 0.0, sc.ego.goal_front_s_m, config.ego.length_m,
+                     config.ego.width_m)
+
+
 class PlannerExit(BireachError):
     """A planner called ``sys.exit`` (raised ``SystemExit``): its run fails, the tool goes on."""
 
@@ -187,10 +197,13 @@ class _PlannerIO:
 def run_episode(rm: RoadMap, scenario: Scenario, planner_name: str, config: Config,
                 record: bool = False,
                 planner_factory: Callable[..., Any] | None = None,
-                feasible: str = "", sumo_extra_args: tuple[str, ...] = ()) -> EpisodeResult:
+                feasible: str = "", sumo_extra_args: tuple[str, ...] = (),
+                scenario_plan: Plan | None = None) -> EpisodeResult:
     """Simulate one scenario with one planner. Never raises for a failing run: the row says
     ``error`` and keeps the message (the traceback's last line). ``feasible`` is the scenario's
-    verdict (see :mod:`~sumo_bireach.runner.episode.feasibility`), copied into the row;
+    verdict (see :mod:`~sumo_bireach.runner.episode.feasibility`), copied into the row, and
+    ``scenario_plan`` the search it came from, if the caller has it (a planner that sees the
+    truth reads it as ``Observation.scenario_plan``; without it, it is searched when read);
     ``sumo_extra_args`` go to SUMO's command line (e.g. an FCD output for an export).
     What the planner prints is kept in the steps (``record``) and a failed run's error."""
     wall0 = time.perf_counter()
@@ -199,7 +212,7 @@ def run_episode(rm: RoadMap, scenario: Scenario, planner_name: str, config: Conf
         validate_scenario(scenario, rm, config)
         cls = planner_factory or planner_class(planner_name)
         result = _run(rm, scenario, planner_name, cls, config, record, wall0, sumo_extra_args,
-                      pio)
+                      pio, scenario_plan)
     except Exception as exc:  # one failing run must never kill a sweep
         msg = str(exc) if isinstance(exc, BireachError) else \
             f"{type(exc).__name__}: {exc} [{traceback.extract_tb(exc.__traceback__)[-1].name}]"
@@ -213,11 +226,13 @@ def run_episode(rm: RoadMap, scenario: Scenario, planner_name: str, config: Conf
 
 
 def _run(rm: RoadMap, scenario: Scenario, planner_name: str, cls, config: Config, record: bool,
-         wall0: float, sumo_extra_args: tuple[str, ...], pio: _PlannerIO) -> EpisodeResult:
+         wall0: float, sumo_extra_args: tuple[str, ...], pio: _PlannerIO,
+         scenario_plan: Plan | None) -> EpisodeResult:
     """The episode itself, an :class:`EpisodeStepper` driven by the planner (called through
     ``pio``); then the row's metrics. Raises what SUMO or the planner raise."""
     stepper = EpisodeStepper(rm, scenario, config, uses_oracle=getattr(cls, "uses_oracle", False),
-                             record=record, sumo_extra_args=sumo_extra_args)
+                             record=record, sumo_extra_args=sumo_extra_args,
+                             scenario_plan=scenario_plan)
     planner = pio.call("__init__", cls, config, rm, stepper.route, scenario.component_rng(0))
     with stepper:
         obs = stepper.start()
@@ -244,12 +259,13 @@ class EpisodeStepper:
 
     def __init__(self, rm: RoadMap, scenario: Scenario, config: Config, *,
                  uses_oracle: bool = False, record: bool = False,
-                 sumo_extra_args: tuple[str, ...] = ()) -> None:
+                 sumo_extra_args: tuple[str, ...] = (),
+                 scenario_plan: Plan | None = None) -> None:
         self.rm, self.scenario, self.config = rm, scenario, config
         self.route = rm.movements[scenario.ego.movement_id]
         self.record = record
         self.sumo_extra_args = tuple(sumo_extra_args)
-        self._loop = _Loop(rm, scenario, self.route, config, uses_oracle)
+        self._loop = _Loop(rm, scenario, self.route, config, uses_oracle, scenario_plan)
         self._session: SumoSession | None = None
         self.snapshot: WorldSnapshot | None = None  # the world at the current step
         self.observation: Observation | None = None  # what the controller senses now
@@ -367,15 +383,25 @@ class _Loop:
     its closest approach to another, and (on request) every step."""
 
     def __init__(self, rm: RoadMap, scenario: Scenario, route, config: Config,
-                 uses_oracle: bool) -> None:
+                 uses_oracle: bool, scenario_plan: Plan | None = None) -> None:
         self.rm, self.scenario, self.route, self.config = rm, scenario, route, config
         self.others_mv = {o.vehicle_id: rm.movements[o.movement_id] for o in scenario.others}
         self.uses_oracle = uses_oracle
+        self._plan, self._plan_known = scenario_plan, scenario_plan is not None
         self.speeds: list[float] = []
         self.observed_ever: set[str] = set()
         self.min_dist = math.inf
         self.steps: list[StepRecord] = []
         self._prev_speed: float | None = None
+
+    def scenario_plan(self) -> Plan | None:
+        """The scenario's plan from its start (:func:`scenario_plan`): as given, or searched
+        the first time it is asked for; None under reacting traffic."""
+        if not self._plan_known:  # (known futures: only with traffic.model = "constant")
+            self._plan = (scenario_plan(self.rm, self.scenario, self.config)
+                          if self.config.traffic.model is TrafficModel.CONSTANT else None)
+            self._plan_known = True
+        return self._plan
 
     def measure(self, snap: WorldSnapshot) -> _Ego | None:
         """The ego in this snapshot; None once SUMO removed it at the end of its route (past
@@ -425,7 +451,8 @@ class _Loop:
         return Observation(t_s=snap.t_s, step_s=config.sim.step_s,
                            ego=_ego_obs(st, ego.s_m, ego.accel_mps2), route=self.route,
                            roadmap=self.rm, visibility=vis, observed=observed, truth=truth,
-                           goal_front_s_m=self.scenario.ego.goal_front_s_m)
+                           goal_front_s_m=self.scenario.ego.goal_front_s_m,
+                           plan_source=self.scenario_plan if self.uses_oracle else None)
 
 
 def _speed_command(ego: VehicleState, cmd: Command, config: Config) -> float:

@@ -21,7 +21,7 @@ import signal
 import tempfile
 import time
 from collections.abc import Iterable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 from ...config import Config
@@ -58,6 +58,9 @@ class RunTask(_ScenarioTask):
 
     planner: str  # a registry name, or "module:Class" for a planner outside the registry
     feasible: str = ""  # the scenario's verdict, copied into the run's row
+    # for a planner that sees the truth: the search the verdict came from, if this sweep made it
+    # (without it the run searches it again, with the same answer)
+    plan: Any = field(default=None, compare=False, repr=False)
 
     @property
     def key(self) -> tuple[str, int, str]:
@@ -75,11 +78,14 @@ Task = RunTask | FeasibilityTask
 
 @dataclass(frozen=True)
 class TaskResult:
-    """A result row and the worker's CPU time for it (s, includes SUMO: libsumo is in-process)."""
+    """A result row and the worker's CPU time for it (s, includes SUMO: libsumo is in-process);
+    of a feasibility search, also its plan (without its obstacle grid), for the runs of the
+    planners that see the truth."""
 
     task: Task
     row: dict[str, Any]
     cpu_s: float
+    plan: Any = None
 
 
 def resolve_planner(spec: str):
@@ -127,6 +133,7 @@ def execute(task: Task, config: Config) -> TaskResult:
         from ..episode.loop import run_episode
 
         feasibility = isinstance(task, FeasibilityTask)
+        plan = None
         factory = None if feasibility else resolve_planner(task.planner)
         rm = cached_roadmap(task.network_path, config.world)
         if rm.name != task.network:
@@ -136,15 +143,15 @@ def execute(task: Task, config: Config) -> TaskResult:
         if feasibility:
             from ..episode.feasibility import compute_feasibility
 
-            row = compute_feasibility(rm, sc, config)
+            row, plan = compute_feasibility(rm, sc, config)
         else:
             row = run_episode(rm, sc, task.planner, config, planner_factory=factory,
-                              feasible=task.feasible).row
+                              feasible=task.feasible, scenario_plan=task.plan).row
     except Exception as exc:  # noqa: BLE001 - one bad task never stops a sweep
         msg = f"{type(exc).__name__}: {exc}"
         row = failure_row(task, config, msg) if isinstance(task, FeasibilityTask) else \
             error_row(msg, _bare_columns(task, config), task.feasible)
-    return TaskResult(task, row, time.process_time() - cpu0)
+    return TaskResult(task, row, time.process_time() - cpu0, plan)
 
 
 # --task-timeout at most a week (s; 0: no limit): no run takes that long (the default is 600),

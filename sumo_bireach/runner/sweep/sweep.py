@@ -24,6 +24,7 @@ from collections import Counter, defaultdict
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 from ...config import Config, config_from_dict, tomllib
 from ...errors import InputError
@@ -328,8 +329,11 @@ def _sweep(request: SweepRequest, executor, owned: bool) -> SweepResult:
     bar = None
     try:
         if todo:
-            verdicts = _feasibility_phase(out, todo, executor, progress, config)
-            todo = [replace(t, feasible=verdicts.get((t.network, t.index), "")) for t in todo]
+            verdicts, plans = _feasibility_phase(out, todo, executor, progress, config)
+            truth = _truth_planners(todo)
+            todo = [replace(t, feasible=verdicts.get((t.network, t.index), ""),
+                            plan=plans.get((t.network, t.index)) if t.planner in truth
+                            else None) for t in todo]
         bar = Progress(len(wanted), resumed, enabled=progress)
         with RunsJournal(out / RUNS_CSV) as journal:
             if todo:
@@ -378,12 +382,16 @@ def _append(journal: RunsJournal, line: str, saved: int | None = None) -> None:
 
 
 def _feasibility_phase(out: Path, todo: list[RunTask], executor, progress: bool,
-                       config: Config) -> dict[tuple[str, int], str]:
+                       config: Config
+                       ) -> tuple[dict[tuple[str, int], str], dict[tuple[str, int], Any]]:
     """Make sure every scenario of ``todo`` has its feasibility verdict in feasibility.csv (one
     search per scenario, in parallel; rows that failed are tried again); returns the verdicts
-    by (network, scenario index)."""
+    by (network, scenario index), and the plans searched now of the scenarios that a planner
+    seeing the truth is still to run (it drives that plan: the sweep need not search twice)."""
     if not applies(config):
-        return {}  # reacting traffic: the others' futures are unknown, so is feasibility
+        return {}, {}  # reacting traffic: the others' futures are unknown, so is feasibility
+    oracle = {(t.network, t.index) for t in todo if t.planner in _truth_planners(todo)}
+    plans: dict[tuple[str, int], Any] = {}
     path = out / FEASIBILITY_CSV
     known = read_feasibility(path)
     scen = {(t.network, t.index): t for t in todo}
@@ -395,13 +403,21 @@ def _feasibility_phase(out: Path, todo: list[RunTask], executor, progress: bool,
             with RunsJournal(path, FEASIBILITY_HEADER) as journal:
                 for res in executor.run(need):
                     _append(journal, format_feasibility(res.row))
-                    known[(res.task.network, res.task.index)] = {
-                        k: str(v) for k, v in res.row.items()}
+                    key = (res.task.network, res.task.index)
+                    known[key] = {k: str(v) for k, v in res.row.items()}
+                    if key in oracle and res.plan is not None:
+                        plans[key] = res.plan
                     bar.update(error=bool(res.row["error"]))
         finally:
             bar.close()
         atomic_write_text(path, feasibility_text(read_feasibility(path)))
-    return {k: r["feasible"] for k, r in known.items()}
+    return {k: r["feasible"] for k, r in known.items()}, plans
+
+
+def _truth_planners(todo: list[RunTask]) -> set[str]:
+    """The planners of ``todo`` (registry names or specs) that see the truth."""
+    return {p for p in {t.planner for t in todo}
+            if getattr(resolve_planner(p), "uses_oracle", False)}
 
 
 def format_result(res: SweepResult, jobs_text: str) -> str:
