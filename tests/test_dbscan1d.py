@@ -511,7 +511,8 @@ def test_within_bound_is_the_largest_passing_difference():
     eps = np.r_[0.2, 0.1, 1.0, 3.0, 1e-160, 1e-170, 1e-200, 5e-324, 1e150, 1.3e154,
                 rng.uniform(0.0, 2.0, 300), 10.0 ** rng.uniform(-300, 300, 300)]
     for e in eps:
-        r2 = e * e
+        with np.errstate(over="ignore"):  # eps² of 1e150 and beyond overflows, on purpose
+            r2 = e * e
         d = within_bound(r2)
         if r2 == np.inf:
             assert d == np.inf, e
