@@ -281,7 +281,8 @@ def test_bireach_driven_through_the_env_gives_runs_row_and_trace(network, seed, 
 
 
 @pytest.mark.sumo
-def test_the_oracle_as_a_policy_needs_the_truth_and_then_gives_runs_row(cfg):
+def test_the_oracle_as_a_policy_needs_the_truth_and_then_gives_runs_row(cfg, monkeypatch):
+    import sumo_bireach.runner.episode.loop as loop
     from sumo_bireach.api import run_scenario
 
     env = gym.make(ENV_ID, network=str(SYNTHETIC))
@@ -292,6 +293,9 @@ def test_the_oracle_as_a_policy_needs_the_truth_and_then_gives_runs_row(cfg):
     finally:
         env.close()
     env = gym.make(ENV_ID, network=str(SYNTHETIC), truth=True)
+    searches = []
+    search = loop.plan_from
+    monkeypatch.setattr(loop, "plan_from", lambda *a, **k: searches.append(1) or search(*a, **k))
     try:
         policy = PlannerPolicy("oracle", env)
         enc_truth = env.reset(seed=7, options={"scenario_index": 4})[0]
@@ -300,6 +304,7 @@ def test_the_oracle_as_a_policy_needs_the_truth_and_then_gives_runs_row(cfg):
         row = env.unwrapped.result_row(planner="oracle", planner_source=policy.source)
     finally:
         env.close()
+    assert len(searches) == 1  # the verdict's search is the plan the oracle drives
     assert _untimed(row) == _untimed(run_scenario(SYNTHETIC, planner="oracle", seed=7,
                                                   index=4).row)
     plain = gym.make(ENV_ID, network=str(SYNTHETIC))

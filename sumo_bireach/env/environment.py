@@ -14,6 +14,7 @@ import math
 import time
 import weakref
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -125,7 +126,8 @@ class OccludedIntersectionEnv(gym.Env):
         self.roadmap: RoadMap | None = None
         self.feasible = ""  # the current scenario's verdict (runs.csv's words)
         self._roadmaps: dict[str, RoadMap] = {}
-        self._verdicts: dict[tuple[str, int, int], str] = {}
+        # (verdict, its plan without the obstacle grid) by (network folder, seed, index)
+        self._verdicts: dict[tuple[str, int, int], tuple[str, Any]] = {}
         self._stepper: EpisodeStepper | None = None
         self._root_seed: int | None = None
         self._next_index = 0
@@ -193,7 +195,7 @@ class OccludedIntersectionEnv(gym.Env):
         sc = generate_scenario(rm, self._root_seed, index, self.config)
         validate_scenario(sc, rm, self.config)
         self._next_index = index + 1
-        self.feasible = self._verdict(rm, sc)
+        self.feasible, plan = self._verdict(rm, sc)
         self._end_episode()
         _take_process_session(self)
         self.episode_id += 1
@@ -201,7 +203,7 @@ class OccludedIntersectionEnv(gym.Env):
         self._timings_ms, self._last_command = [], None
         self._wall0 = time.perf_counter()
         self._stepper = EpisodeStepper(rm, sc, self.config, uses_oracle=self.truth,
-                                       record=self.record)
+                                       record=self.record, scenario_plan=plan)
         _holder["stepper"], _holder["env"] = self._stepper, weakref.ref(self)
         obs = self._stepper.start()
         if obs is None:
@@ -306,16 +308,19 @@ class OccludedIntersectionEnv(gym.Env):
             rm = self._roadmaps[key] = load_roadmap(folder, self.config.world)
         return rm
 
-    def _verdict(self, rm: RoadMap, sc: Scenario) -> str:
+    def _verdict(self, rm: RoadMap, sc: Scenario) -> tuple[str, Any]:
+        """The scenario's verdict and the plan it came from (for ``Observation.scenario_plan``,
+        so that a truth-seeing policy does not search it again); ("", None) without one."""
         if not (self.feasibility and applies(self.config)):
-            return ""
+            return "", None
         key = (str(rm.folder), sc.root_seed, sc.index)
         if key not in self._verdicts:
             if len(self._verdicts) >= FEASIBILITY_CACHE_MAX:
                 self._verdicts.pop(next(iter(self._verdicts)))
             # as run: a failed search is an unknown verdict, and the episode runs
-            self._verdicts[key] = feasible_text(feasibility_plan(rm, sc, self.config,
-                                                                 warn=False))
+            plan = feasibility_plan(rm, sc, self.config, warn=False)
+            self._verdicts[key] = (feasible_text(plan),
+                                   None if plan is None else replace(plan, obstacles=None))
         return self._verdicts[key]
 
     def _clipped(self, a: float) -> float:
