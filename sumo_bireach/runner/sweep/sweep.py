@@ -329,8 +329,8 @@ def _sweep(request: SweepRequest, executor, owned: bool) -> SweepResult:
     bar = None
     try:
         if todo:
-            verdicts, plans = _feasibility_phase(out, todo, executor, progress, config)
             truth = _truth_planners(todo)
+            verdicts, plans = _feasibility_phase(out, todo, executor, progress, config, truth)
             todo = [replace(t, feasible=verdicts.get((t.network, t.index), ""),
                             plan=plans.get((t.network, t.index)) if t.planner in truth
                             else None) for t in todo]
@@ -382,15 +382,16 @@ def _append(journal: RunsJournal, line: str, saved: int | None = None) -> None:
 
 
 def _feasibility_phase(out: Path, todo: list[RunTask], executor, progress: bool,
-                       config: Config
+                       config: Config, truth: set[str]
                        ) -> tuple[dict[tuple[str, int], str], dict[tuple[str, int], Any]]:
     """Make sure every scenario of ``todo`` has its feasibility verdict in feasibility.csv (one
     search per scenario, in parallel; rows that failed are tried again); returns the verdicts
     by (network, scenario index), and the plans searched now of the scenarios that a planner
-    seeing the truth is still to run (it drives that plan: the sweep need not search twice)."""
+    of ``truth`` (those that see the truth, :func:`_truth_planners`) is still to run: it drives
+    that plan, so the sweep need not search twice."""
     if not applies(config):
         return {}, {}  # reacting traffic: the others' futures are unknown, so is feasibility
-    oracle = {(t.network, t.index) for t in todo if t.planner in _truth_planners(todo)}
+    oracle = {(t.network, t.index) for t in todo if t.planner in truth}
     plans: dict[tuple[str, int], Any] = {}
     path = out / FEASIBILITY_CSV
     known = read_feasibility(path)
