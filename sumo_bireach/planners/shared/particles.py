@@ -376,8 +376,8 @@ def weigh_and_resample(rng: np.random.Generator, a: np.ndarray, w_s: np.ndarray,
     compiled loop that gives the same numbers; ``risk`` is 1 − min w_s, as the caller has it.
 
     Returns:
-        (the weights w (M,), the n resampled actions: :func:`resample`'s indices into ``a``
-        (M,), in their (ascending) order).
+        (the weights w (M,), the n resampled actions: ``a`` (M,) at :func:`resample`'s
+        indices, in their ascending order).
     """
     w_s = np.asarray(w_s, dtype=float)
     if len(w_s) == 0:

@@ -18,12 +18,12 @@ from pathlib import Path
 from typing import Any
 
 from ... import __version__
-from ...config import Config, TrafficModel
+from ...config import Config
 from ...errors import InputError
 from ...network import RoadMap
 from ...planners.shared.st_search import Plan
 from ...scenario import Scenario
-from .loop import scenario_plan
+from .loop import applies, scenario_plan
 from .rows import error_text
 
 FEASIBILITY_CSV = "feasibility.csv"
@@ -32,13 +32,6 @@ FEASIBILITY_COLUMNS = (
     "collision_free_until_s", "blockers", "search_ms", "error", "package_version", "config_hash",
 )
 FEASIBILITY_HEADER = ",".join(FEASIBILITY_COLUMNS) + "\n"
-
-
-def applies(config: Config) -> bool:
-    """Whether the others' futures are known, so that feasibility is defined: only when they
-    keep their constant speeds (``traffic.model = "constant"``); when SUMO drives them they
-    react to the ego, and no search before the run can know what they will do."""
-    return config.traffic.model is TrafficModel.CONSTANT
 
 
 def check_oracle(planners, config: Config) -> None:

@@ -145,6 +145,13 @@ def scenario_truth(scenario: Scenario, config: Config, snap: WorldSnapshot | Non
     return tuple(out)
 
 
+def applies(config: Config) -> bool:
+    """Whether the others' futures are known, so that feasibility is defined: only when they
+    keep their constant speeds (``traffic.model = "constant"``); when SUMO drives them they
+    react to the ego, and no search before the run can know what they will do."""
+    return config.traffic.model is TrafficModel.CONSTANT
+
+
 def scenario_plan(rm: RoadMap, sc: Scenario, config: Config) -> Plan:
     """The oracle's plan for the whole scenario from its start (t = 0): the feasibility search
     (:mod:`~sumo_bireach.runner.episode.feasibility`)."""
@@ -397,9 +404,9 @@ class _Loop:
     def scenario_plan(self) -> Plan | None:
         """The scenario's plan from its start (:func:`scenario_plan`): as given, or searched
         the first time it is asked for; None under reacting traffic."""
-        if not self._plan_known:  # (known futures: only with traffic.model = "constant")
+        if not self._plan_known:
             self._plan = (scenario_plan(self.rm, self.scenario, self.config)
-                          if self.config.traffic.model is TrafficModel.CONSTANT else None)
+                          if applies(self.config) else None)
             self._plan_known = True
         return self._plan
 
