@@ -21,7 +21,9 @@ COMPILED = {
     # (_np_min is compiled into _star, point_visible into _visible, _window_edges and
     # _weigh_zones)
     "sumo_bireach.geometry.visibility": ("_star", "_visible"),
-    "sumo_bireach.geometry.footprint": (),  # (rect_pair_overlaps: compiled into _overlap_hull)
+    # (rect_pair_overlaps is compiled into _overlap_hull; _point_segment, _segments_cross and
+    # _in_or_on into quad_distances)
+    "sumo_bireach.geometry.footprint": ("quad_distances",),
     # (_visible_fraction is compiled into _weigh_zones)
     "sumo_bireach.planners.shared.reachability": ("_states_pairs", "_weigh_zones"),
     "sumo_bireach.planners.shared.particles": ("_transition", "_weigh_resample",

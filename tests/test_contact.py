@@ -1,6 +1,7 @@
 """The loop's per-step footprints and contact check against their plain formulation: the
 ego's and the others' corners, the closest approach (shapely's distance, bit for bit) and the
-first overlapping other, on many random scenes."""
+first overlapping other, on many random scenes; the compiled footprint distance against
+shapely's on quads apart, crossing, inside one another and on a grid (touching)."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import numpy as np
 import pytest
 import shapely
 
-from sumo_bireach.geometry.footprint import overlap_matrix, rectangle_corners
+from sumo_bireach.geometry.footprint import overlap_matrix, quad_distances, rectangle_corners
 from sumo_bireach.runner.episode.loop import _contact, _footprints
 from sumo_bireach.sim.session import VehicleState
 
@@ -66,3 +67,32 @@ def test_no_others_gives_an_empty_footprint_array():
     ego = _state(rng, 0, 5.0)
     ego_c, oth_c = _footprints(ego, ())
     assert ego_c.shape == (4, 2) and oth_c.shape == (0, 4, 2)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_quad_distances_are_shapelys_bit_for_bit(seed):
+    rng = np.random.default_rng(seed)
+    kinds = {"apart": 0, "crossing": 0, "inside": 0}
+    for _ in range(1500):
+        spread = float(rng.choice([2.0, 5.0, 20.0]))
+        n = int(rng.integers(1, 6))
+        a = rectangle_corners(rng.uniform(-spread, spread, 2), rng.uniform(-4.0, 4.0),
+                              rng.uniform(1.0, 12.0), rng.uniform(0.5, 3.0))
+        b = rectangle_corners(rng.uniform(-spread, spread, (n, 2)), rng.uniform(-4.0, 4.0, n),
+                              rng.uniform(1.0, 12.0, n), rng.uniform(0.5, 3.0, n))
+        u = rng.random()  # one inside the other, no edges crossing, either way round
+        if u < 0.1:
+            b[0] = a.mean(axis=0) + 0.04 * (b[0] - b[0].mean(axis=0))
+        elif u < 0.2:
+            a = b[0].mean(axis=0) + 0.04 * (a - a.mean(axis=0))
+        if rng.random() < 0.1:  # on a 1 m grid: shared and axis-parallel edges, touching
+            a, b = np.round(a), np.round(b)
+        want = shapely.distance(shapely.polygons(a), shapely.polygons(b))
+        got = quad_distances(a, b)
+        assert got.tobytes() == want.tobytes()
+        inside = shapely.contains(shapely.polygons(a), shapely.polygons(b)) | shapely.contains(
+            shapely.polygons(b), shapely.polygons(a))
+        kinds["apart"] += int((want > 0).sum())
+        kinds["inside"] += int(inside.sum())
+        kinds["crossing"] += int(((want == 0) & ~inside).sum())
+    assert min(kinds.values()) > 100, kinds

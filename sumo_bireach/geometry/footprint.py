@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numba
@@ -181,3 +182,112 @@ def rect_pair_overlaps(dx, dy, ca, sa, cb, sb, la, wa, lb, wb):
                 or abs(-dx * sa + dy * ca) >= wa + lb * s + wb * c - _OVERLAP_TOL_M
                 or abs(dx * cb + dy * sb) >= lb + la * c + wa * s - _OVERLAP_TOL_M
                 or abs(-dx * sb + dy * cb) >= wb + la * s + wa * c - _OVERLAP_TOL_M)
+
+
+@numba.njit(cache=True)
+def _point_segment(px, py, ax, ay, bx, by):
+    """GEOS's ``Distance::pointToSegment`` (the distance of p from segment ab), its operations
+    in its order: the projection r = (p − a)·(b − a)/|b − a|², the nearer end outside [0, 1],
+    else |s|·|b − a| with s the cross product over |b − a|²."""
+    if ax == bx and ay == by:
+        dx, dy = px - ax, py - ay
+        return math.sqrt(dx * dx + dy * dy)
+    len2 = (bx - ax) * (bx - ax) + (by - ay) * (by - ay)
+    r = ((px - ax) * (bx - ax) + (py - ay) * (by - ay)) / len2
+    if r <= 0.0:
+        dx, dy = px - ax, py - ay
+        return math.sqrt(dx * dx + dy * dy)
+    if r >= 1.0:
+        dx, dy = px - bx, py - by
+        return math.sqrt(dx * dx + dy * dy)
+    s = ((ay - py) * (bx - ax) - (ax - px) * (by - ay)) / len2
+    return abs(s) * math.sqrt(len2)
+
+
+@numba.njit(cache=True)
+def _segments_cross(ax, ay, bx, by, cx, cy, dx, dy):
+    """GEOS's intersection test in ``Distance::segmentToSegment``: the envelopes meet and the
+    parameters r, s of the lines' crossing are both in [0, 1] (parallel lines: no)."""
+    if min(ax, bx) > max(cx, dx) or max(ax, bx) < min(cx, dx):
+        return False
+    if min(ay, by) > max(cy, dy) or max(ay, by) < min(cy, dy):
+        return False
+    denom = (bx - ax) * (dy - cy) - (by - ay) * (dx - cx)
+    if denom == 0.0:
+        return False
+    r = ((ay - cy) * (dx - cx) - (ax - cx) * (dy - cy)) / denom
+    s = ((ay - cy) * (bx - ax) - (ax - cx) * (by - ay)) / denom
+    return not (r < 0.0 or r > 1.0 or s < 0.0 or s > 1.0)
+
+
+@numba.njit(cache=True)
+def _in_or_on(px, py, q):
+    """Whether point p is inside quad q (4, 2) or on its boundary: GEOS's ray-crossing count
+    (``RayCrossingCounter``; the orientation as the plain determinant, which has the exact
+    sign except within rounding of an edge's line)."""
+    if not (min(q[0, 0], q[1, 0], q[2, 0], q[3, 0]) <= px <= max(q[0, 0], q[1, 0], q[2, 0],
+                                                                  q[3, 0])
+            and min(q[0, 1], q[1, 1], q[2, 1], q[3, 1]) <= py <= max(q[0, 1], q[1, 1],
+                                                                      q[2, 1], q[3, 1])):
+        return False
+    crossings = 0
+    for k in range(4):
+        x1, y1 = q[k, 0], q[k, 1]
+        x2, y2 = q[(k + 1) % 4, 0], q[(k + 1) % 4, 1]
+        if x1 < px and x2 < px:
+            continue
+        if px == x2 and py == y2:
+            return True
+        if y1 == py and y2 == py:
+            if min(x1, x2) <= px <= max(x1, x2):
+                return True
+            continue
+        if (y1 > py and y2 <= py) or (y2 > py and y1 <= py):
+            det = (x1 - px) * (y2 - py) - (y1 - py) * (x2 - px)
+            if det == 0.0:
+                return True
+            sign = 1 if det > 0.0 else -1
+            if y2 < y1:
+                sign = -sign
+            if sign > 0:
+                crossings += 1
+    return crossings % 2 == 1
+
+
+@numba.njit(cache=True)
+def quad_distances(a, b):
+    """The distance between convex quad a (4, 2) and each quad of b (M, 4, 2), m: shapely's
+    (GEOS's ``DistanceOp``) on their polygons, without building them. 0 where a's first corner
+    is in or on b[m] or b[m]'s is in or on a, or two edges cross; else the least distance of a
+    corner of one from an edge of the other (the values GEOS's segment-to-segment distances
+    take their minimum over)."""
+    out = np.empty(b.shape[0])
+    for m in range(b.shape[0]):
+        q = b[m]
+        if _in_or_on(a[0, 0], a[0, 1], q) or _in_or_on(q[0, 0], q[0, 1], a):
+            out[m] = 0.0
+            continue
+        best = np.inf
+        for i in range(4):
+            i1 = (i + 1) % 4
+            for j in range(4):
+                j1 = (j + 1) % 4
+                if _segments_cross(a[i, 0], a[i, 1], a[i1, 0], a[i1, 1], q[j, 0], q[j, 1],
+                                   q[j1, 0], q[j1, 1]):
+                    best = 0.0
+                    break
+                best = min(best, _point_segment(a[i, 0], a[i, 1], q[j, 0], q[j, 1], q[j1, 0],
+                                                q[j1, 1]),
+                           _point_segment(q[j, 0], q[j, 1], a[i, 0], a[i, 1], a[i1, 0],
+                                          a[i1, 1]))
+            if best == 0.0:
+                break
+        out[m] = best
+    return out
+
+
+def warm_up() -> None:
+    """Load (or compile) the compiled distance with the argument types the episode loop passes:
+    the ego's corners (4, 2), the nearby others' (M, 4, 2)."""
+    quad = rectangle_corners(np.zeros(2), 0.0, 4.0, 2.0)
+    quad_distances(quad, quad[None] + 5.0)

@@ -31,12 +31,12 @@ def warm_up_compiled() -> None:
     """Load the compiled loops (numba) of the visibility engine and the built-in planners, so
     that a process pays for them before its first simulation is timed: from numba's cache in a
     few tenths of a second, or compiled (some seconds) the first time on a machine."""
-    from ..geometry import visibility
+    from ..geometry import footprint, visibility
     from . import bireach_plus, leading_edge, occluded_particles
     from .shared import dbscan1d, gates, lane_visibility, overlap, particles, reachability
 
-    for module in (visibility, reachability, particles, dbscan1d, occluded_particles, gates,
-                   lane_visibility, leading_edge, overlap, bireach_plus):
+    for module in (visibility, footprint, reachability, particles, dbscan1d, occluded_particles,
+                   gates, lane_visibility, leading_edge, overlap, bireach_plus):
         module.warm_up()
 
 

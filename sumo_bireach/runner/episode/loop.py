@@ -19,11 +19,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import shapely
 
 from ...config import Config, TrafficModel
 from ...errors import BireachError
-from ...geometry.footprint import corners_of_poses, overlap_matrix
+from ...geometry.footprint import corners_of_poses, overlap_matrix, quad_distances
 from ...geometry.visibility import Visibility, compute_visibility
 from ...network import RoadMap
 from ...planners.base import Command, EgoObs, Observation, TrueVehicle, VehicleObs
@@ -102,22 +101,27 @@ def _contact(ego: VehicleState, ego_c: np.ndarray, others, oth_c: np.ndarray,
              min_dist: float) -> tuple[int | None, float]:
     """(index of an other whose footprint overlaps the ego's, or None; updated min distance).
 
-    Exact footprint tests run only for vehicles whose bounding circles could overlap or come
-    closer than the minimum distance so far; the rest cannot change either answer.
+    Exact footprint distances (:func:`~sumo_bireach.geometry.footprint.quad_distances`,
+    shapely's) are computed only for vehicles whose bounding circles could overlap or come
+    closer than the minimum distance so far, and the overlap test runs only where the circles
+    overlap; the rest cannot change either answer.
     """
-    centre = np.array([[o.x_m, o.y_m] for o in others])
-    reach = np.array([_half_diag(o) for o in others]) + _half_diag(ego)
-    gap = np.hypot(centre[:, 0] - ego.x_m, centre[:, 1] - ego.y_m) - reach
-    near = np.flatnonzero(gap < min_dist)
-    if len(near) == 0:
+    ex, ey, e_half = ego.x_m, ego.y_m, _half_diag(ego)
+    near: list[int] = []
+    touching: list[int] = []
+    for k, o in enumerate(others):
+        gap = math.hypot(o.x_m - ex, o.y_m - ey) - (_half_diag(o) + e_half)
+        if gap < min_dist:
+            near.append(k)
+            if gap < 0.0:
+                touching.append(k)
+    if not near:
         return None, min_dist
-    dists = shapely.distance(shapely.polygons(ego_c), shapely.polygons(oth_c[near]))
-    min_dist = min(min_dist, float(np.min(dists)))
-    touching = near[gap[near] < 0.0]
-    if len(touching):
+    min_dist = min(min_dist, float(quad_distances(ego_c, oth_c[near]).min()))
+    if touching:
         hits = overlap_matrix(ego_c, oth_c[touching])[0]
         if hits.any():
-            return int(touching[int(np.argmax(hits))]), min_dist
+            return touching[int(np.argmax(hits))], min_dist
     return None, min_dist
 
 
