@@ -340,14 +340,19 @@ def test_ray_cancels_a_hung_run_and_goes_on(nets, reference, tmp_path, monkeypat
         [str(TESTS_DIR)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
     ray.init(address="local", num_cpus=2, include_dashboard=False, logging_level="warning")
     try:
+        # The clock runs from submission, so it would include a fresh Ray worker's start (tens
+        # of seconds on a loaded machine): a sweep of two runs first starts both workers and
+        # loads the package into them, and then a run takes about a second, the hung one the
+        # limit.
+        warm = run_sweep(find_networks([nets / "mini-a"]), ["naive"], 2, 0, tmp_path / "warm",
+                         Config(), executor_kind="ray", progress=False)
+        assert warm.ran == 2 and warm.errors == 0
         hang_p = f"{__name__}:HangOnOne"
-        # the clock runs from submission, so it includes a fresh Ray worker's start (tens of
-        # seconds on a loaded machine): a generous limit
-        res = run_sweep(find_networks([nets / "mini-b"]), [hang_p], 3, 0, tmp_path, Config(),
-                        executor_kind="ray", progress=False, task_timeout_s=60.0)
+        res = run_sweep(find_networks([nets / "mini-b"]), [hang_p], 3, 0, tmp_path / "hang",
+                        Config(), executor_kind="ray", progress=False, task_timeout_s=20.0)
     finally:
         ray.shutdown()
-    rows = _rows(tmp_path / "runs.csv")
+    rows = _rows(tmp_path / "hang" / "runs.csv")
     assert len(rows) == 3 and res.errors == 1
     (hung,) = [r for r in rows if r["outcome"] == "error"]
     assert (hung["network"], hung["scenario_index"]) == ("mini-b", "2")
