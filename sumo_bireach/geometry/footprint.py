@@ -1,4 +1,5 @@
-"""Vehicle footprints as oriented rectangles, and their overlap tests (separating axes)."""
+"""Vehicle footprints as oriented rectangles, their overlap tests (separating axes) and their
+distance (shapely's, compiled)."""
 
 from __future__ import annotations
 
