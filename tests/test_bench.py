@@ -69,6 +69,20 @@ def test_bench_sweep_reports_medians_of_rounds_and_the_ratio_to_naive():
     assert by["bireach-plus"]["core_s_vs_naive"] == pytest.approx(median(ratios), rel=1e-2)
     assert by["bireach-plus"]["rounds_core_s_vs_naive"] == pytest.approx(ratios, rel=1e-2)
     assert by["naive"]["rounds_core_s_vs_naive"] == [1.0, 1.0, 1.0]
+    # the steps are the runs' own (the same two episodes every round)
+    from sumo_bireach.network import load_roadmap
+    from sumo_bireach.runner.episode.loop import run_episode
+    from sumo_bireach.scenario import generate_scenario
+
+    rm = load_roadmap(ROOT / "networks" / "synthetic")
+    steps = {p: sum(run_episode(rm, generate_scenario(rm, 0, i, Config()), p, Config()).row[
+        "steps"] for i in range(2)) / 2 for p in by}
+    assert {p: by[p]["steps_per_sim"] for p in by} == pytest.approx(steps, abs=0.01)
+    assert by["naive"]["steps_vs_naive"] == 1.0
+    assert by["bireach-plus"]["steps_vs_naive"] == pytest.approx(
+        steps["bireach-plus"] / steps["naive"], abs=1e-3)
+    assert by["bireach-plus"]["per_step_vs_naive"] == pytest.approx(
+        by["bireach-plus"]["core_s_vs_naive"] / by["bireach-plus"]["steps_vs_naive"], rel=1e-2)
     text = format_bench(records, nets, scenarios=2)
     assert "medians of 3 rounds" in text
     assert "target: bireach-plus <= 0.25 core-s/sim at j=1" in text

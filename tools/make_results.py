@@ -435,10 +435,12 @@ def main(argv: list[str] | None = None) -> int:
                  + f"\n`sumo-bireach bench sweep --rounds {BENCH_ROUNDS} --json` (medians of "
                    f"{BENCH_ROUNDS} rounds; in each, every planner with fresh workers, the "
                    "planners in turn network by network; `core_s_vs_naive`: over naive's in "
-                   "the same round, and each round's):\n\n"
+                   "the same round, and each round's; `steps_vs_naive`: simulation steps per "
+                   "simulation over naive's; `per_step_vs_naive`: the one over the other, what "
+                   "a step costs):\n\n"
                  + _md_table(sweep, ["planner", "jobs", "sims", "sims_per_s",
-                                     "core_s_per_sim", "core_s_vs_naive",
-                                     "rounds_core_s_vs_naive"]) + "\n")
+                                     "core_s_per_sim", "core_s_vs_naive", "steps_vs_naive",
+                                     "per_step_vs_naive", "rounds_core_s_vs_naive"]) + "\n")
     pngs = sorted(p.relative_to(ROOT / "docs") for p in FIGS.rglob("*.png")
                   if "frame_" not in p.name or p.name.endswith("000.png"))
     figures = "".join(f"![{p.stem}]({p.as_posix()})\n" for p in pngs)

@@ -19,6 +19,11 @@ per planner and job count, each the median over the rounds:
   each run, SUMO included since libsumo runs in-process), divided by the runs;
 - ``core_s_vs_naive``: ``core_s_per_sim`` over naive's in the same round and job count (the
   median of the rounds' ratios): a machine that runs everything 1.5 times slower leaves it be;
+- ``steps_per_sim`` and ``steps_vs_naive``: the simulation steps per simulation, and over
+  naive's (the runs are deterministic: every round has the same), and ``per_step_vs_naive``,
+  ``core_s_vs_naive`` over ``steps_vs_naive``: what a step costs against naive's. A planner
+  that drives slower or times out runs more steps, each of which pays the floor (SUMO, the
+  world read, the visibility polygon) as naive's do;
 - ``wall_core_s_per_sim``: wall time × jobs / runs (what the machine was reserved for, idle
   workers at the end of the sweep included);
 - the speedup from 1 to 2 jobs (the ratio of the medians of sims_per_s).
@@ -41,6 +46,7 @@ import numpy as np
 
 from ...config import Config
 from ...errors import InputError
+from ...records import read_rows
 from ..sweep.executors import LocalExecutor, usable_cores
 from ..sweep.sweep import NetworkRef, check_planners, find_networks, run_sweep
 
@@ -100,13 +106,22 @@ def run_bench(config: Config, planners: list[str] | None = None,
             core, base_core = _core_per_sim(runs), _core_per_sim(per[(BASELINE, jobs)])
             ratios = [c / b if b > 0 else np.nan for c, b in zip(core, base_core, strict=True)]
             sims = runs[0]["sims"]
+            steps = _median([r["steps"] / r["sims"] for r in runs if r["sims"]], 2)
+            base_steps = _median([r["steps"] / r["sims"]
+                                  for r in per[(BASELINE, jobs)] if r["sims"]], 2)
+            steps_ratio = round(steps / base_steps, 3) if steps and base_steps else None
+            core_ratio = _median(ratios, 3)
             records.append({
                 "planner": planner, "jobs": jobs, "sims": sims, "rounds": rounds,
                 "wall_s": _median([r["wall_s"] for r in runs], 3),
                 "sims_per_s": _median([r["sims"] / r["wall_s"] for r in runs
                                        if r["wall_s"] > 0], 4),
                 "core_s_per_sim": _median(core, 4),
-                "core_s_vs_naive": _median(ratios, 3),
+                "core_s_vs_naive": core_ratio,
+                "steps_per_sim": steps,
+                "steps_vs_naive": steps_ratio,
+                "per_step_vs_naive": (round(core_ratio / steps_ratio, 3)
+                                      if core_ratio and steps_ratio else None),
                 "wall_core_s_per_sim": _median([r["wall_s"] * jobs / r["sims"] for r in runs
                                                 if r["sims"]], 4),
                 "rounds_core_s_per_sim": [None if np.isnan(c) else round(c, 4) for c in core],
@@ -128,7 +143,8 @@ def _interleaved(config: Config, planners: list[str], jobs: int, nets: list[Netw
     workers (started and warmed up before any clock runs; so no planner finds another's
     per-route caches), network by network in turn, so that every planner and naive are timed
     within seconds of each other and a slow spell of the machine falls on all of them."""
-    runs = {p: {"sims": 0, "wall_s": 0.0, "core_s": 0.0, "errors": 0} for p in planners}
+    runs = {p: {"sims": 0, "wall_s": 0.0, "core_s": 0.0, "errors": 0, "steps": 0}
+            for p in planners}
     with ExitStack() as stack:
         pools = {}
         for p in planners:
@@ -144,6 +160,7 @@ def _interleaved(config: Config, planners: list[str], jobs: int, nets: list[Netw
                 run["sims"] += res.sims.get(p, 0)
                 run["core_s"] += res.cpu_s.get(p, 0.0)
                 run["errors"] += res.errors
+                run["steps"] += sum(int(row["steps"] or 0) for row in read_rows(res.out))
     return runs
 
 
@@ -172,7 +189,8 @@ def format_bench(records: list[dict], networks: list[str], scenarios: int = SCEN
     head = f"{'planner':<20}{'sims':>6}"
     for j in jobs_list:
         head += f"{f'sims/s j={j}':>14}{f'core-s/sim j={j}':>17}"
-    head += f"{f'vs naive j={jobs_list[0]}':>15}{'speedup':>9}{'wall·jobs/sim':>15}"
+    head += (f"{f'vs naive j={jobs_list[0]}':>15}{'steps':>7}{'per step':>10}{'speedup':>9}"
+             f"{'wall·jobs/sim':>15}")
     rounds = records[0]["rounds"] if records else 0
     title = (f"bench sweep: {len(networks)} networks ({', '.join(networks)}) x {scenarios} "
              f"scenarios, root seed {ROOT_SEED}, {usable_cores()} usable cores; medians of "
@@ -189,13 +207,18 @@ def format_bench(records: list[dict], networks: list[str], scenarios: int = SCEN
         for j in jobs_list:
             r = by.get((p, j), {})
             line += f"{_num(r.get('sims_per_s')):>14}{_num(r.get('core_s_per_sim')):>17}"
-        line += f"{_num(by[(p, jobs_list[0])].get('core_s_vs_naive'), 2):>15}"
+        first = by[(p, jobs_list[0])]
+        line += f"{_num(first.get('core_s_vs_naive'), 2):>15}"
+        line += (f"{_num(first.get('steps_vs_naive'), 2):>7}"
+                 f"{_num(first.get('per_step_vs_naive'), 2):>10}")
         last = by.get((p, jobs_list[-1]), {})
         line += f"{_num(last.get(f'speedup_vs_jobs_{jobs_list[0]}'), 2):>9}"
         line += f"{_num(last.get('wall_core_s_per_sim')):>15}"
         lines.append(line)
     lines += ["", ("core-s/sim: workers' CPU time per simulation (SUMO included); vs naive: "
-                   "core-s/sim over naive's in the same round; "
+                   "core-s/sim over naive's in the same round; steps: simulation steps per "
+                   "simulation over naive's (the runs are deterministic, so every round has "
+                   "the same); per step: vs naive over steps, the cost of a step; "
                    f"wall·jobs/sim: wall time x jobs / sims at j={jobs_list[-1]}; "
                    f"speedup: sims/s j={jobs_list[-1]} over j={jobs_list[0]}.")]
     for p, target in TARGETS_CORE_S.items():
