@@ -445,3 +445,84 @@ def test_plan_positions_and_candidates_equal_their_plain_formulation(seed):
         plain = np.stack([g, np.where(t[None, :] <= dt, held, after)])
         plans = plan_positions(s0, v0, got, t, dt, -6.0, 15.0, go_accel=go)
         assert plans.shape == plain.shape and plans.tobytes() == plain.tobytes()
+
+
+def _held_then_brake(s0, v0, a, hold_s, a_brake, t, v_max):
+    """Centre arc lengths (C, T): accel a for hold_s, then a_brake to a stop (numpy)."""
+    from sumo_bireach.planners.shared.particles import frs_const_accel, frs_position_at
+
+    a = np.asarray(a, dtype=float)[:, None]
+    t = np.asarray(t, dtype=float)[None, :]
+    s_hold, v_hold = frs_const_accel(s0, v0, a, hold_s, v_max)
+    s1 = frs_position_at(s0, v0, a, np.minimum(t, hold_s), v_max)
+    s2 = frs_position_at(s_hold, v_hold, a_brake, np.maximum(t - hold_s, 0.0), v_max)
+    return np.where(t <= hold_s, s1, s2)
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize("seed", range(4))
+def test_fused_checks_equal_the_plans_checked_one_by_one(rm, seed):
+    """admissible (held plan first, the braking plan only where the held one is not clear, in
+    one compiled pass) decides as plans_clear does on both plan_positions' plans; the compiled
+    leader check as the gaps of the numpy plans; the choice of the command as argmin's. On every
+    gate of a real network's routes, with random states, phantoms and observed vehicles."""
+    from sumo_bireach.planners.leading_edge import (
+        _CHECK_T,
+        _closest,
+        candidates_with,
+        plan_positions,
+    )
+    from sumo_bireach.planners.shared.gates import plans_clear
+
+    rng = np.random.default_rng(seed)
+    grid = np.linspace(-6.0, 2.5, 21)
+    verdicts = np.zeros(2, dtype=int)  # candidates not admissible, admissible
+    leader_verdicts = np.zeros(2, dtype=int)  # not clear of the leaders, clear
+    for route in rm.movements.values():
+        gates = gates_for_route(rm, route, 4.5, 1.8, 4.5, 1.8, 0.5)
+        if not gates:
+            continue
+        first = min(g.table.ego_extent[0] for g in gates)
+        s0 = float(rng.uniform(first - 20.0, first + 3.0))
+        v0 = float(rng.choice([0.0, rng.uniform(0.0, 13.0)]))
+        agents = []
+        for g in gates:
+            ag = Agents(float(rng.uniform(g.other_in_s - 25.0, g.other_in_s))
+                        if rng.random() < 0.8 else -np.inf, float(rng.uniform(4.0, 12.0)))
+            ag.observed = [(float(rng.uniform(g.other_in_s - 30.0, g.other_last_s)),
+                            float(rng.uniform(0.0, 12.0))) for _ in range(rng.integers(0, 3))]
+            agents.append(ag)
+        u_d = float(rng.uniform(-7.0, 3.0))
+        cands = candidates_with(grid, u_d)
+        plans = plan_positions(s0, v0, cands, _CHECK_T, DT, A_MIN, 13.9)
+        want = plans_clear(plans, _CHECK_T, gates, agents, s0, v0).any(axis=0)
+        got = admissible(s0, v0, cands, gates, agents, DT, A_MIN, 13.9)
+        assert np.array_equal(got, want)
+        verdicts += np.bincount(want.astype(int), minlength=2)
+
+        v_hi = min(v0 + max(float(cands.max()), 0.0) * DT, 13.9)
+        t = np.arange(0.0, DT + v_hi / -A_MIN + 2 * 0.05, 0.05)
+        s_e = _held_then_brake(s0, v0, cands, DT, A_MIN, t, 13.9)
+        # a standing leader just beyond where a random candidate's plan stops: the verdicts
+        # then depend on the candidate; and one that drives away, further ahead
+        len_l = float(rng.uniform(3.0, 12.0))
+        stop = s_e[rng.integers(len(cands)), -1] + 0.5 * (4.5 + len_l) + 0.5
+        leaders = [(stop + float(rng.uniform(-0.05, 0.05)), 0.0, len_l)]
+        if rng.random() < 0.5:
+            leaders.append((stop + float(rng.uniform(0.0, 3.0)), float(rng.uniform(0.0, 3.0)),
+                            4.5))
+        ok = np.ones(len(cands), dtype=bool)
+        for s_l, v_l, len_l in leaders:
+            ok &= np.all(s_l + v_l * t[None, :] - s_e - 0.5 * (4.5 + len_l) - 0.5 > 0.0, axis=1)
+        assert np.array_equal(leader_safe(s0, v0, cands, leaders, 4.5, 0.5, DT, A_MIN, 13.9), ok)
+        leader_verdicts += np.bincount(ok.astype(int), minlength=2)
+
+        for mask in (got, ok, np.zeros(len(cands), dtype=bool), np.ones(len(cands), dtype=bool)):
+            k_safe, k_u_d = _closest(cands, mask, u_d)
+            assert k_u_d == np.argmin(np.abs(cands - u_d))
+            if mask.any():
+                safe = cands[mask]
+                assert cands[k_safe] == safe[np.argmin(np.abs(safe - u_d))]
+            else:
+                assert k_safe == -1
+    assert verdicts.min() > 20 and leader_verdicts.min() > 20  # both verdicts, many times

@@ -19,19 +19,27 @@ from .base import Command, Observation, Planner
 from .shared.conflicts import candidate_zones
 from .shared.desired import desired_for
 from .shared.explain import LazyExplain
-from .shared.gates import Agents, Gate, gates_for_route, plans_clear
+from .shared.gates import (
+    Agents,
+    Gate,
+    clear_inputs,
+    gates_for_route,
+    prepare_clear,
+    row_clear,
+)
 from .shared.lane_visibility import leading_edges_within
 from .shared.particles import (
-    frs_const_accel,
     frs_position,
-    frs_position_at,
     frs_speed,
     np_maximum,
+    np_minimum,
 )
 
 # How far ahead (s) and how finely (s) the plans are checked against the others.
 _CHECK_HORIZON_S = 10.0
 _CHECK_DT_S = 0.05
+_CHECK_T = np.arange(0.0, _CHECK_HORIZON_S + 0.5 * _CHECK_DT_S, _CHECK_DT_S)
+_CHECK_T.flags.writeable = False
 
 
 def plan_positions(s0: float, v0: float, cands: np.ndarray, t: np.ndarray, dt: float,
@@ -77,20 +85,67 @@ def warm_up() -> None:
     """Load (or compile) the compiled loop with the argument types the planner passes."""
     for go in (None, 1.0):
         plan_positions(0.0, 1.0, np.zeros(2), np.arange(3.0), 0.1, -6.0, 10.0, go)
+    grid = np.array([[np.inf, 1.0, np.inf]])
+    clear, cells = np.ones(1), np.ones(1, dtype=np.int64)
+    for standing in (False, True):  # as clear_inputs gives them, with the read-only times
+        _admissible(0.0, 1.0, np.zeros(2), 0.1, -6.0, 10.0, 0.0, standing, 1.0 / 0.25, grid,
+                    -grid, cells, cells, clear, clear, np.array([[0.0, 1.0, 1.0, 2.0]]),
+                    np.ones(1, dtype=bool), np.array([[0.0, 1.0, np.nan, np.nan]]),
+                    np.zeros(1, dtype=np.int64), _CHECK_T)
+    leader_safe(0.0, 1.0, np.zeros(2), [(10.0, 1.0, 4.5)], 4.5, 1.0, 0.1, -6.0, 10.0)
+    cands = candidates_with(np.arange(3.0), 0.5)
+    _closest(cands, np.ones(len(cands), dtype=bool), 0.5)
 
 
 def candidates_with(grid: np.ndarray, u_d: float) -> np.ndarray:
     """``np.unique(np.append(grid, u_d))`` for a strictly ascending grid (m/s²): u_d put in its
-    place (no sort); a grid that is not strictly ascending, and a zero u_d on a zero of the
-    grid (two zeros of either sign), go through ``np.unique`` itself."""
-    k = int(np.searchsorted(grid, u_d))
-    if not (grid[1:] > grid[:-1]).all() or (u_d == 0.0 and k < len(grid) and grid[k] == 0.0):
-        return np.unique(np.append(grid, u_d))
-    if k < len(grid) and grid[k] == u_d:
-        return grid.copy()
-    out = np.empty(len(grid) + 1)
-    out[:k], out[k], out[k + 1:] = grid[:k], u_d, grid[k:]
-    return out
+    place (no sort); a grid that is not strictly ascending, a NaN u_d, and a zero u_d on a zero
+    of the grid (two zeros of either sign), go through ``np.unique`` itself."""
+    grid = np.asarray(grid, dtype=float)
+    placed, out = _insert_ascending(grid, float(u_d))
+    return out if placed else np.unique(np.append(grid, u_d))
+
+
+@numba.njit(cache=True)
+def _insert_ascending(grid, u_d):
+    """candidates_with's loop: (True, the candidates) for a strictly ascending ``grid``, u_d
+    inserted at ``np.searchsorted``'s place (or the grid copied where u_d is on it); (False,
+    empty) where np.unique must decide (see candidates_with)."""
+    n = grid.shape[0]
+    for i in range(n - 1):
+        if not grid[i + 1] > grid[i]:
+            return False, grid[:0].copy()
+    if u_d != u_d:
+        return False, grid[:0].copy()
+    k = 0
+    while k < n and grid[k] < u_d:
+        k += 1
+    if k < n and grid[k] == u_d:
+        if u_d == 0.0:
+            return False, grid[:0].copy()
+        return True, grid.copy()
+    out = np.empty(n + 1)
+    out[:k] = grid[:k]
+    out[k] = u_d
+    out[k + 1:] = grid[k:]
+    return True, out
+
+
+@numba.njit(cache=True)
+def _closest(cands, ok, u_d):
+    """(index of the admissible candidate closest to u_d, -1 if none; index of the candidate
+    closest to u_d): ``np.argmin(np.abs(x - u_d))`` over each set, its first minimum (a NaN
+    distance first of all, as argmin takes it)."""
+    best_ok, d_ok = -1, np.inf
+    best, d_all = -1, np.inf
+    nan_ok = nan_all = False
+    for i in range(cands.shape[0]):
+        d = abs(cands[i] - u_d)
+        if not nan_all and (best < 0 or d < d_all or d != d):
+            best, d_all, nan_all = i, d, d != d
+        if ok[i] and not nan_ok and (best_ok < 0 or d < d_ok or d != d):
+            best_ok, d_ok, nan_ok = i, d, d != d
+    return best_ok, best
 
 
 def admissible(s0: float, v0: float, cands: np.ndarray, gates: list[Gate] | tuple[Gate, ...],
@@ -99,7 +154,9 @@ def admissible(s0: float, v0: float, cands: np.ndarray, gates: list[Gate] | tupl
 
     A candidate is admissible when one of its two plans (:func:`plan_positions`: held, or held
     for one step and then braking at a_min) is clear at every zone at once
-    (:func:`plans_clear`), checked on a 0.05 s grid over 10 s.
+    (:func:`~sumo_bireach.planners.shared.gates.plans_clear`), checked on a 0.05 s grid over
+    10 s. One compiled pass: the held plan first, the braking plan only where the held one is
+    not clear, and neither where nothing may come through any zone.
 
     Args:
         s0, v0: ego centre arc length (m) and speed (m/s).
@@ -111,21 +168,42 @@ def admissible(s0: float, v0: float, cands: np.ndarray, gates: list[Gate] | tupl
         v_max: the ego model's speed limit (m/s).
     """
     cands = np.asarray(cands, dtype=float)
-    t = np.arange(0.0, _CHECK_HORIZON_S + 0.5 * _CHECK_DT_S, _CHECK_DT_S)
-    s = plan_positions(s0, v0, cands, t, dt, a_min, v_max)  # (2, C, T)
-    return plans_clear(s, t, gates, agents, s0, v0).any(axis=0)
+    inputs = clear_inputs(_CHECK_T, gates, agents, s0, v0)
+    if inputs is None:
+        return np.ones(len(cands), dtype=bool)
+    return _admissible(float(s0), float(v0), cands, float(dt), float(a_min), float(v_max),
+                       *inputs)
 
 
-def held_then_brake(s0: float, v0: float, a: np.ndarray, hold_s: float, a_brake: float,
-                    t: np.ndarray, v_max: float) -> np.ndarray:
-    """Centre arc lengths (C, T): accel a for hold_s, then a_brake to a stop, speed in [0, v_max].
-    """
-    a = np.asarray(a, dtype=float)[:, None]
-    t = np.asarray(t, dtype=float)[None, :]
-    s_hold, v_hold = frs_const_accel(s0, v0, a, hold_s, v_max)
-    s1 = frs_position_at(s0, v0, a, np.minimum(t, hold_s), v_max)
-    s2 = frs_position_at(s_hold, v_hold, a_brake, np.maximum(t - hold_s, 0.0), v_max)
-    return np.where(t <= hold_s, s1, s2)
+@numba.njit(cache=True)
+def _admissible(s0, v0, cands, dt, a_stop, v_max, s0_c, standing, inv_grid, lo_g, hi_g, first,
+                last, g_clear, o_clear, sets, has, tracks, owner, t):
+    """admissible's loop: per candidate the rows of :func:`_plan_positions` (without a go
+    acceleration: plan 0 held, plan 1 held for dt and then ``a_stop``), each checked by
+    :func:`~sumo_bireach.planners.shared.gates.row_clear` as
+    :func:`~sumo_bireach.planners.shared.gates.plans_clear` checks it; plan 1 only where
+    plan 0 is not clear (its samples up to dt are plan 0's)."""
+    n_c, n_t = cands.shape[0], t.shape[0]
+    front, track, finite = prepare_clear(sets, has, tracks, t)
+    ok = np.zeros(n_c, dtype=np.bool_)
+    row = np.empty(n_t)
+    cell = np.empty(n_t, dtype=np.int64)
+    for c in range(n_c):
+        a = cands[c]
+        for j in range(n_t):
+            row[j] = frs_position(s0, v0, a, t[j], v_max)
+        if row_clear(row, cell, s0_c, standing, inv_grid, lo_g, hi_g, first, last, g_clear,
+                     o_clear, front, has, track, owner, finite):
+            ok[c] = True
+            continue
+        s1 = frs_position(s0, v0, a, dt, v_max)
+        v1 = frs_speed(v0, a, dt, v_max)
+        for j in range(n_t):
+            if t[j] > dt:
+                row[j] = frs_position(s1, v1, a_stop, np_maximum(t[j] - dt, 0.0), v_max)
+        ok[c] = row_clear(row, cell, s0_c, standing, inv_grid, lo_g, hi_g, first, last,
+                          g_clear, o_clear, front, has, track, owner, finite)
+    return ok
 
 
 def leader_safe(s0: float, v0: float, cands: np.ndarray, leaders: list[tuple[float, float, float]],
@@ -135,15 +213,40 @@ def leader_safe(s0: float, v0: float, cands: np.ndarray, leaders: list[tuple[flo
     more than ``margin_m`` behind every observed vehicle ahead on its route (centre s, speed,
     length), which the model holds at constant speed."""
     cands = np.asarray(cands, dtype=float)
-    ok = np.ones(len(cands), dtype=bool)
     if not leaders:
-        return ok
+        return np.ones(len(cands), dtype=bool)
     v_hi = min(max(v0, 0.0) + max(float(cands.max()), 0.0) * dt, v_max)
     t = np.arange(0.0, dt + v_hi / -a_min + 2 * _CHECK_DT_S, _CHECK_DT_S)
-    s_e = held_then_brake(s0, v0, cands, dt, a_min, t, v_max)  # (C, T)
-    for s_l, v_l, len_l in leaders:
-        gap = s_l + v_l * t[None, :] - s_e - 0.5 * (ego_length_m + len_l) - margin_m
-        ok &= np.all(gap > 0.0, axis=1)
+    return _leader_safe(float(s0), float(v0), cands, np.array(leaders, dtype=float).reshape(-1, 3),
+                        float(ego_length_m), float(margin_m), float(dt), float(a_min),
+                        float(v_max), t)
+
+
+@numba.njit(cache=True)
+def _leader_safe(s0, v0, cands, leaders, ego_length, margin, dt, a_min, v_max, t):
+    """leader_safe's loop: per candidate and time :func:`held_then_brake`'s position (the
+    arithmetic of frs_const_accel, in the numpy code's order), and every leader's gap
+    s_l + v_l·t − s_e − (ego length + its length)/2 − margin, which must stay above 0."""
+    n_c, n_t = cands.shape[0], t.shape[0]
+    ok = np.ones(n_c, dtype=np.bool_)
+    for c in range(n_c):
+        a = cands[c]
+        s_hold = frs_position(s0, v0, a, dt, v_max)
+        v_hold = frs_speed(v0, a, dt, v_max)
+        for q in range(n_t):
+            tq = t[q]
+            if tq <= dt:
+                s_e = frs_position(s0, v0, a, np_minimum(tq, dt), v_max)
+            else:
+                s_e = frs_position(s_hold, v_hold, a_min, np_maximum(tq - dt, 0.0), v_max)
+            for m in range(leaders.shape[0]):
+                gap = leaders[m, 0] + leaders[m, 1] * tq - s_e \
+                    - 0.5 * (ego_length + leaders[m, 2]) - margin
+                if not gap > 0.0:
+                    ok[c] = False
+                    break
+            if not ok[c]:
+                break
     return ok
 
 
@@ -212,13 +315,10 @@ class LeadingEdgePlanner(Planner):
         ok = admissible(ego.s_m, ego.speed_mps, cands, active, agents, dt, a_min, v_max)
         ok &= leader_safe(ego.s_m, ego.speed_mps, cands, leaders, ego.length_m, lcfg.margin_m, dt,
                           a_min, v_max)
-        failsafe = not ok.any()
-        if failsafe:
-            accel = a_min
-        else:
-            safe = cands[ok]
-            accel = float(safe[np.argmin(np.abs(safe - u_d))])
-        u_d_ok = bool(ok[np.argmin(np.abs(cands - u_d))])
+        k_safe, k_u_d = _closest(cands, ok, float(u_d))
+        failsafe = k_safe < 0
+        accel = a_min if failsafe else float(cands[k_safe])
+        u_d_ok = bool(ok[k_u_d])
         explain = LazyExplain({
             "u_d": u_d,
             "phantom_movements": tuple(ph_mv),

@@ -135,10 +135,24 @@ def plans_clear(s: np.ndarray, t: np.ndarray, gates: list[Gate] | tuple[Gate, ..
     ends' overlap intervals. A plan that ends inside a zone is never clear of a
     phantom: the phantom set arrives eventually.
     """
+    inputs = clear_inputs(t, gates, agents, s0, v0, clear_s, observed_clear_s)
+    if inputs is None:
+        return np.ones(s.shape[:2], dtype=bool)
+    n_t = s.shape[-1]
+    ok = _clear(np.ascontiguousarray(s, dtype=float).reshape(-1, n_t), *inputs)
+    return ok.reshape(s.shape[:2])
+
+
+def clear_inputs(t: np.ndarray, gates: list[Gate] | tuple[Gate, ...], agents: list[Agents],
+                 s0: float, v0: float, clear_s: list[float] | None = None,
+                 observed_clear_s: list[float] | None = None) -> tuple | None:
+    """The arguments after the plans of :func:`plans_clear`'s compiled check (:func:`_clear`,
+    :func:`row_clear` after :func:`prepare_clear`) for these gates, agents and times; None when
+    no zone has anything that may come through it (every plan is clear)."""
     keep = [k for k, ag in enumerate(agents)
             if math.isfinite(ag.phantom_front_s) or ag.observed]
     if not keep:
-        return np.ones(s.shape[:2], dtype=bool)
+        return None
     # Every grid entry is either an interval (lo <= hi, both finite) or "no overlap" (+inf,
     # -inf), so a finite lo already says the ego is in overlap reach, and an other's position
     # o >= lo can only hold there: the upper ends are needed only for the observed vehicles.
@@ -150,7 +164,6 @@ def plans_clear(s: np.ndarray, t: np.ndarray, gates: list[Gate] | tuple[Gate, ..
     # the phantom sets (front, speed and, for one waiting behind a standing vehicle, the
     # acceleration and speed of Agents.phantom_start; NaN otherwise) and every observed
     # vehicle (an observed_track entry, NaN-padded), with the index of its zone
-    n_t = s.shape[-1]
     sets, has, tracks, owner = [], [], [], []
     for j, k in enumerate(keep):
         ag = agents[k]
@@ -160,12 +173,10 @@ def plans_clear(s: np.ndarray, t: np.ndarray, gates: list[Gate] | tuple[Gate, ..
         for entry in ag.observed:
             tracks.append(entry if len(entry) == 4 else (*entry, np.nan, np.nan))
             owner.append(j)
-    ok = _clear(np.ascontiguousarray(s, dtype=float).reshape(-1, n_t), float(s0),
-                v0 <= 1e-3, 1.0 / GRID_M, lo_g, hi_g, first, last, g_clear, o_clear,
-                np.array(sets, dtype=float), np.array(has, dtype=np.bool_),
-                np.array(tracks, dtype=float).reshape(len(tracks), 4),
-                np.array(owner, dtype=np.int64), np.require(t, float, ("C", "W")))
-    return ok.reshape(s.shape[:2])
+    return (float(s0), v0 <= 1e-3, 1.0 / GRID_M, lo_g, hi_g, first, last, g_clear, o_clear,
+            np.array(sets, dtype=float), np.array(has, dtype=np.bool_),
+            np.array(tracks, dtype=float).reshape(len(tracks), 4),
+            np.array(owner, dtype=np.int64), np.ascontiguousarray(t, dtype=float))
 
 
 @numba.njit(cache=True)
@@ -209,54 +220,73 @@ def _fronts(sets, has, tracks, t):
 @numba.njit(cache=True)
 def _clear(s, s0, standing, inv_grid, lo_g, hi_g, first, last, g_clear, o_clear, sets, has,
            tracks, owner, t):
-    """:func:`plans_clear`'s loop, plan by plan (rows of ``s``, (N, T)). A position's grid
-    cell is floor(s / GRID_M) clipped to the grids, where a standing ego (``standing``) that
-    has not moved from ``s0`` looks back by the standing tolerance. A plan is not clear at
-    zone j when at some step q, before the clearing point (``s[q] < g_clear``), the phantom
-    front at t[q+1] reaches the step's overlap interval (``front >= min(lo[q], lo[q+1])``), or
-    it ends inside the zone while something hides (``s[-1] < g_clear`` and a finite lo
-    there), or, before ``o_clear``, an observed track meets the step's interval (``o[q+1] >=
-    min lo`` and ``o[q] <= max hi``).
-
-    Only steps with an end in zone j's cells ``first[j] .. last[j]`` (where its lo is finite)
-    can meet any of these: elsewhere lo is +inf and hi -inf, which no finite front or track
-    reaches. Where a plan's cells never decrease, those steps are one run, found by binary
-    search; a plan that goes back, or a front or track that is not finite, is checked step
-    by step."""
+    """:func:`plans_clear`'s loop, plan by plan (rows of ``s``, (N, T)): :func:`row_clear`
+    of each row after :func:`prepare_clear`."""
     n, n_t = s.shape
-    n_g, n_cells = lo_g.shape
+    front, track, finite = prepare_clear(sets, has, tracks, t)
+    ok = np.ones(n, dtype=np.bool_)
+    cell = np.empty(n_t, dtype=np.int64)
+    for i in range(n):
+        ok[i] = row_clear(s[i], cell, s0, standing, inv_grid, lo_g, hi_g, first, last,
+                          g_clear, o_clear, front, has, track, owner, finite)
+    return ok
+
+
+@numba.njit(cache=True)
+def prepare_clear(sets, has, tracks, t):
+    """The phantom fronts and observed tracks of :func:`_fronts`, and whether they are all
+    finite (fronts below +inf, tracks finite): only then may :func:`row_clear` use the runs."""
     front, track = _fronts(sets, has, tracks, t)
-    finite = True  # fronts below +inf and finite tracks: the runs may be used
-    for j in range(n_g):
+    n_t = t.shape[0]
+    finite = True
+    for j in range(has.shape[0]):
         if has[j]:
             for q in range(front.shape[1]):
                 finite &= front[j, q] < np.inf
     for m in range(track.shape[0]):
         for q in range(n_t):
             finite &= abs(track[m, q]) < np.inf
-    ok = np.ones(n, dtype=np.bool_)
-    cell = np.empty(n_t, dtype=np.int64)
-    for i in range(n):
-        ascending = finite
-        for q in range(n_t):
-            look = s[i, q]
-            if standing and abs(look - s0) <= 1e-9:  # it may stay where SUMO let it rest
-                look = look - _STANDING_TOL_M
-            c = np.int64(np.floor(look * inv_grid))
-            cell[q] = min(max(c, 0), n_cells - 1)
-            if q and cell[q] < cell[q - 1]:
-                ascending = False
-        for j in range(n_g):
-            q0, q1 = 0, n_t - 1  # the steps [t_q, t_q+1] to check, q0 <= q < q1
-            if ascending:
-                a = np.searchsorted(cell, first[j])  # the first sample in the zone's cells
-                b = np.searchsorted(cell, last[j], "right")  # the first one past them
-                q0, q1 = max(a - 1, 0), min(b, n_t - 1)
-            if _conflict(s[i], cell, lo_g[j], hi_g[j], g_clear[j], o_clear[j], front[j],
-                         has[j], track, owner, j, q0, q1):
-                ok[i] = False
-                break
-    return ok
+    return front, track, finite
+
+
+@numba.njit(cache=True)
+def row_clear(s, cell, s0, standing, inv_grid, lo_g, hi_g, first, last, g_clear, o_clear,
+              front, has, track, owner, finite):
+    """Whether one plan (positions ``s`` (T,)) is clear at every zone; ``cell`` (T,) is
+    scratch space. A position's grid cell is floor(s / GRID_M) clipped to the grids, where a
+    standing ego (``standing``) that has not moved from ``s0`` looks back by the standing
+    tolerance. A plan is not clear at zone j when at some step q, before the clearing point
+    (``s[q] < g_clear``), the phantom front at t[q+1] reaches the step's overlap interval
+    (``front >= min(lo[q], lo[q+1])``), or it ends inside the zone while something hides
+    (``s[-1] < g_clear`` and a finite lo there), or, before ``o_clear``, an observed track
+    meets the step's interval (``o[q+1] >= min lo`` and ``o[q] <= max hi``).
+
+    Only steps with an end in zone j's cells ``first[j] .. last[j]`` (where its lo is finite)
+    can meet any of these: elsewhere lo is +inf and hi -inf, which no finite front or track
+    reaches. Where the plan's cells never decrease, those steps are one run, found by binary
+    search; a plan that goes back, or a front or track that is not finite (``finite``
+    False), is checked step by step."""
+    n_t = s.shape[0]
+    n_g, n_cells = lo_g.shape
+    ascending = finite
+    for q in range(n_t):
+        look = s[q]
+        if standing and abs(look - s0) <= 1e-9:  # it may stay where SUMO let it rest
+            look = look - _STANDING_TOL_M
+        c = np.int64(np.floor(look * inv_grid))
+        cell[q] = min(max(c, 0), n_cells - 1)
+        if q and cell[q] < cell[q - 1]:
+            ascending = False
+    for j in range(n_g):
+        q0, q1 = 0, n_t - 1  # the steps [t_q, t_q+1] to check, q0 <= q < q1
+        if ascending:
+            a = np.searchsorted(cell, first[j])  # the first sample in the zone's cells
+            b = np.searchsorted(cell, last[j], "right")  # the first one past them
+            q0, q1 = max(a - 1, 0), min(b, n_t - 1)
+        if _conflict(s, cell, lo_g[j], hi_g[j], g_clear[j], o_clear[j], front[j], has[j],
+                     track, owner, j, q0, q1):
+            return False
+    return True
 
 
 @numba.njit(cache=True)
@@ -287,12 +317,13 @@ def warm_up() -> None:
     types the planners pass."""
     grid = np.array([[np.inf, 1.0, np.inf]])
     clear = np.ones(1)
+    t = np.arange(2.0)
+    t.flags.writeable = False  # (the planners' check times are read-only)
     for standing in (False, True):
         _clear(np.zeros((1, 2)), 0.0, standing, 1.0 / GRID_M, grid, -grid,
                np.ones(1, dtype=np.int64), np.ones(1, dtype=np.int64), clear, clear,
                np.array([[0.0, 1.0, 1.0, 2.0]]), np.ones(1, dtype=bool),
-               np.array([[0.0, 1.0, np.nan, np.nan]]), np.zeros(1, dtype=np.int64),
-               np.arange(2.0))
+               np.array([[0.0, 1.0, np.nan, np.nan]]), np.zeros(1, dtype=np.int64), t)
 
 
 @cache(maxsize=512)
