@@ -31,15 +31,15 @@ COMPILED = {
                                                 "_command_of_sorted"),
     # (neighbour_ranges and its within_bound are compiled into both)
     "sumo_bireach.planners.shared.dbscan1d": ("ascending_labels", "sorted_labels"),
-    "sumo_bireach.planners.occluded_particles": ("_near", "_count", "_hidden_stretches",
-                                                  "_place", "_trajectories"),
+    "sumo_bireach.planners.occluded_particles": ("_count", "_hidden_stretches",
+                                                  "_place", "_states"),
     # (prepare_clear and row_clear are compiled into _clear and leading_edge's _admissible)
     "sumo_bireach.planners.shared.gates": ("_clear",),
     "sumo_bireach.planners.shared.lane_visibility": ("_window_edges",),
     "sumo_bireach.planners.leading_edge": ("_plan_positions", "_admissible", "_leader_safe",
                                            "_insert_ascending", "_closest"),
     "sumo_bireach.planners.bireach_plus": ("_first_step", "_braking"),
-    "sumo_bireach.planners.shared.overlap": ("_overlap_hull",),
+    "sumo_bireach.planners.shared.overlap": ("_overlap_hull", "_sparse_tables"),
 }
 
 # In a fresh process: warm up, count each loop's compiled signatures, run every built-in

@@ -20,13 +20,13 @@ from sumo_bireach.planners.base import EgoObs, Observation
 from sumo_bireach.planners.occluded_particles import (
     OccludedParticlesPlanner,
     count_overlaps,
-    near_table,
     sample_phantoms,
 )
 from sumo_bireach.planners.shared.conflicts import GRID_M
 from sumo_bireach.planners.shared.desired import desired_accel
 from sumo_bireach.planners.shared.lane_visibility import PathVisibility, path_visibility
 from sumo_bireach.planners.shared.overlap import overlap_tables
+from sumo_bireach.planners.shared.particles import frs_position_at
 from sumo_bireach.runner.episode.loop import run_episode
 from sumo_bireach.scenario import EgoSpec, OtherSpec, Scenario, timed_other
 
@@ -175,6 +175,24 @@ def _direct_counts(tab, s_e, tau, s_o, v_o):
     return ((pos >= lo[..., None]) & (pos <= hi[..., None])).any(axis=1).sum(axis=1)
 
 
+V_MAX = 13.9
+
+
+def _particles(rng, n, s_lo, s_hi, t_max=1.5):
+    """n particles (s0, v0, a, T) with starts in [s_lo, s_hi): braking to a stop, holding v_max,
+    coasting and accelerating, over times up to t_max."""
+    s0 = rng.uniform(s_lo, s_hi, n)
+    v0 = np.where(rng.random(n) < 0.2, V_MAX, rng.uniform(0.0, V_MAX, n))
+    a = np.where(rng.random(n) < 0.1, 0.0, rng.uniform(-6.0, 2.5, n))
+    return s0, v0, a, rng.uniform(0.0, t_max, n)
+
+
+def _trajectories(s0, v0, a, T, m):
+    """Each particle's positions and times (N, m) at linspace(0, 1, m)·T (numpy)."""
+    tau = np.linspace(0.0, 1.0, m)[None, :] * T[:, None]
+    return frs_position_at(s0[:, None], v0[:, None], a[:, None], tau, V_MAX), tau
+
+
 @pytest.mark.unit
 def test_count_overlaps_matches_a_direct_count(rm, cfg):
     route = rm.movements[ROUTE]
@@ -182,35 +200,36 @@ def test_count_overlaps_matches_a_direct_count(rm, cfg):
                if t.zone.other.movement_id == "W2C_0>C2E_0")
     rng = np.random.default_rng(2)
     n, m, k = 300, 16, 200
-    tau = rng.uniform(0.0, 1.5, n)[:, None] * np.linspace(0.0, 1.0, m)[None, :]
     # some particles start far from the zone: the prefilter must drop only those that never
     # reach it
-    s_e = rng.uniform(70.0, 125.0, n)[:, None] + 3.0 * tau
+    s0, v0, a, T = _particles(rng, n, 70.0, 125.0)
+    s_e, tau = _trajectories(s0, v0, a, T, m)
+    e_lo, e_hi = tab.ego_extent
+    reaches = (s_e[:, -1] >= e_lo) & (s_e[:, 0] < e_hi)
+    assert 0 < reaches.sum() < n
     s_o = rng.uniform(80.0, 112.0, k)
     v_o = rng.uniform(4.0, 12.0, k)
-    near = near_table(tab, s_e, tau)  # a row per particle
-    assert 0 < len(near.inside) < n
-    got = count_overlaps(near, s_o, v_o)
+    got = count_overlaps(tab, s0, v0, a, T, m, V_MAX, s_o, v_o)
     np.testing.assert_array_equal(got, _direct_counts(tab, s_e, tau, s_o, v_o))
     assert 0 < got.max() and (got == 0).any()
 
 
 @pytest.mark.unit
 @pytest.mark.parametrize("seed", range(12))
-def test_count_overlaps_band_prefilter_is_exact(rm, seed):
-    """The band prefilter (others sorted by position, a run per particle) drops only pairs that
-    cannot overlap: the counts equal the direct count on random particles and others, at the
-    band's edges too (others placed exactly where a particle's overlap starts or ends)."""
+def test_count_overlaps_prefilters_are_exact(rm, seed):
+    """The prefilters (a particle passed over unless its trajectory's cells have an overlap
+    and some other lies in the band of those cells; the others sorted by position, a run per
+    particle) drop only pairs that cannot overlap: the counts equal the direct count on random
+    particles (stopping, at v_max, coasting) and others, at the band's edges too (others placed
+    exactly where a particle's overlap starts or ends), at one speed too."""
     route = rm.movements[ROUTE]
     tabs = overlap_tables(rm, route, 4.5, 1.8, 4.5, 1.8, 0.5)
     rng = np.random.default_rng(100 + seed)
     tab = tabs[seed % len(tabs)]
     e_lo, e_hi = tab.ego_extent
     n, m = int(rng.integers(1, 400)), int(rng.integers(2, 20))
-    tau = rng.uniform(0.0, 2.0, n)[:, None] * np.linspace(0.0, 1.0, m)[None, :]
-    s_e = rng.uniform(e_lo - 20.0, e_hi + 5.0, n)[:, None] + rng.uniform(0.0, 12.0, n)[:, None] \
-        * tau
-    near = near_table(tab, s_e, tau)
+    s0, v0, a, T = _particles(rng, n, e_lo - 20.0, e_hi + 5.0, 2.0)
+    s_e, tau = _trajectories(s0, v0, a, T, m)
     has = tab.lo <= tab.hi
     o_lo, o_hi = float(tab.lo[has].min()), float(tab.hi[has].max())
     k = int(rng.integers(1, 300))
@@ -222,7 +241,7 @@ def test_count_overlaps_band_prefilter_is_exact(rm, seed):
     if len(ends):
         pick = rng.integers(0, len(ends), min(k, 20))
         s_o[:len(pick)] = ends[pick]
-    got = count_overlaps(near, s_o, v_o)
+    got = count_overlaps(tab, s0, v0, a, T, m, V_MAX, s_o, v_o)
     np.testing.assert_array_equal(got, _direct_counts(tab, s_e, tau, s_o, v_o))
 
 
@@ -332,10 +351,10 @@ def test_overlap_lookup_is_the_table_entry_inside_and_no_overlap_outside(rm):
 
 @pytest.mark.unit
 @pytest.mark.parametrize("seed", range(6))
-def test_lookup_and_near_table_match_the_plain_formulation(rm, seed):
-    """The padded one-gather lookup and the near table built on it equal the plain formulation
-    (floor, inside mask, clipped gather, where) bit for bit, on random positions around and on
-    the cell edges of every table, and on random particles."""
+def test_lookup_matches_the_plain_formulation(rm, seed):
+    """The padded one-gather lookup equals the plain formulation (floor, inside mask, clipped
+    gather, where) bit for bit, on random positions around and on the cell edges of every
+    table; the sparse tables give every range's least lo and greatest hi of the padded ones."""
     rng = np.random.default_rng(seed)
     route = rm.movements[ROUTE]
     for tab in overlap_tables(rm, route, 4.5, 1.8, 4.5, 1.8, 0.5):
@@ -348,22 +367,10 @@ def test_lookup_and_near_table_match_the_plain_formulation(rm, seed):
         want_hi = np.where(inside, tab.hi[np.clip(k, 0, n - 1)], -np.inf)
         lo, hi = tab.lookup(s)
         assert lo.tobytes() == want_lo.tobytes() and hi.tobytes() == want_hi.tobytes()
-        e_lo, e_hi = tab.ego_extent
-        if not np.isfinite(e_lo):
-            continue
-        m, p = 16, 300
-        tau = np.linspace(0.0, 1.0, m)[:, None] * rng.uniform(0.0, 1.5, p)[None, :]
-        s_e = rng.uniform(e_lo - 15.0, e_hi + 2.0, p)[None, :] + rng.uniform(0, 12, p) * tau
-        near = near_table(tab, s_e.T, tau.T)  # a row per particle
-        cand = np.flatnonzero((s_e[-1] >= e_lo) & (s_e[0] < e_hi))
-        r_lo, r_hi = tab.lookup(s_e[:, cand])
-        in_reach = r_lo <= r_hi
-        reach = np.any(in_reach, axis=0)
-        np.testing.assert_array_equal(near.inside, cand[reach])
-        assert near.lo.tobytes() == np.ascontiguousarray(r_lo[:, reach].T).tobytes()
-        assert near.hi.tobytes() == np.ascontiguousarray(r_hi[:, reach].T).tobytes()
-        assert near.tau.tobytes() == np.ascontiguousarray(tau[:, cand[reach]].T).tobytes()
-        # each particle's first and last sample with an interval
-        rows = in_reach[:, reach]
-        np.testing.assert_array_equal(near.first, np.argmax(rows, axis=0))
-        np.testing.assert_array_equal(near.last, m - 1 - np.argmax(rows[::-1], axis=0))
+        p_lo, p_hi, _ = tab.padded
+        lo_t, hi_t, log2 = tab.padded_ranges
+        for _ in range(200):
+            ka, kb = np.sort(rng.integers(0, len(p_lo), 2))
+            j = log2[kb - ka + 1]
+            assert min(lo_t[j, ka], lo_t[j, kb - 2**j + 1]) == p_lo[ka:kb + 1].min()
+            assert max(hi_t[j, ka], hi_t[j, kb - 2**j + 1]) == p_hi[ka:kb + 1].max()

@@ -14,7 +14,6 @@ phantoms of zones the particle reaches, and of those only the run that can overl
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numba
 import numpy as np
@@ -57,25 +56,27 @@ def phantoms_on(rng: np.random.Generator, visible: np.ndarray, ds: float, length
     """:func:`sample_phantoms` for a path of ``length_m`` whose cells of ``ds`` are
     ``visible`` (n,) bool: the stretches laid out in one compiled pass, then ``rng``'s two
     draws (uniform positions, then speeds), then the positions placed in a second pass."""
-    start, length, count = _hidden_stretches(visible, float(ds), float(length_m), float(per_m))
+    start, length, count, n = _hidden_stretches(visible, float(ds), float(length_m),
+                                                float(per_m))
     if not len(start):
         return np.zeros(0), np.zeros(0)
-    n = int(count.sum())
     r = rng.random(n)
-    v = rng.uniform(v_min, v_max, n)
-    return _place(start, length, count, r), v
+    v = rng.random(n)  # as rng.uniform(v_min, v_max, n) draws them; _place maps them
+    return _place(start, length, count, r, v, float(v_min), float(v_max) - float(v_min)), v
 
 
 @numba.njit(cache=True)
 def _hidden_stretches(visible, ds, path_len, per_m):
     """Each maximal run of non-visible cells k0 .. k1 - 1: its start k0·ds, its length
-    max(min(k1·ds, path_len) − k0·ds, 0) and its phantom count floor(length·per_m + 0.5)."""
+    max(min(k1·ds, path_len) − k0·ds, 0) and its phantom count floor(length·per_m + 0.5);
+    and the counts' total."""
     n = visible.shape[0]
     start = np.empty(n)
     length = np.empty(n)
     count = np.empty(n, np.int64)
     k = 0
     c = 0
+    total = 0
     while c < n:
         if visible[c]:
             c += 1
@@ -87,38 +88,58 @@ def _hidden_stretches(visible, ds, path_len, per_m):
         stretch = np_maximum(np_minimum(c * ds, path_len) - a, 0.0)
         start[k], length[k] = a, stretch
         count[k] = np.int64(math.floor(stretch * per_m + 0.5))
+        total += count[k]
         k += 1
-    return start[:k], length[:k], count[:k]
+    return start[:k], length[:k], count[:k], total
 
 
 @numba.njit(cache=True)
-def _place(start, length, count, r):
+def _place(start, length, count, r, v, v_min, v_span):
     """Phantom j of stretch k at start_k + r_j·length_k, stretch by stretch (np.repeat's
-    order)."""
+    order); the uniform draws ``v`` become, in place, the speeds v_min + v_span·v
+    (``Generator.uniform``'s arithmetic on the same draws)."""
     s = np.empty(r.shape[0])
     j = 0
     for k in range(start.shape[0]):
         for _ in range(count[k]):
             s[j] = start[k] + r[j] * length[k]
             j += 1
+    for j in range(v.shape[0]):
+        v[j] = v_min + v_span * v[j]
     return s
 
 
-def trajectories(s0: np.ndarray, v0: np.ndarray, a: np.ndarray, t: np.ndarray, s_e: np.ndarray,
-                 m: int, extent: tuple[float, float], v_max: float
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The particles' trajectories up to their times ``t``, each sampled at m times evenly
-    from 0 to t (the first is x_e(0) = s0, the last x_e(T)), of only the particles that may
-    reach the ego extent [lo, hi) of some table (``s_e`` = x_e(T) >= lo and s0 < hi), in
-    one compiled pass.
+def _initial_states(s_m: float, speed_mps: float, r_s: np.ndarray, r_v: np.ndarray,
+                    r_t: np.ndarray, a: np.ndarray, pos_m: float, speed_box_mps: float,
+                    horizon_s: float, v_max: float
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The ego particles' initial arc lengths s_m + U[-pos_m, pos_m], speeds speed_mps +
+    U[-speed_box_mps, speed_box_mps] clipped to [0, v_max] and times U[0, horizon_s] from
+    uniform draws in [0, 1) (``Generator.uniform``'s low + (high - low)·u), and the FRS
+    points :func:`frs_position_at`, in one compiled pass.
 
     Returns:
-        (rows (R,), positions (R, m) m, times (R, m) s): one row per particle, as
-        :func:`near_table` wants them; position [j, r] is :func:`frs_position_at` of particle
-        rows[j] at time [j, r] = linspace(0, 1, m)[r] · t[rows[j]].
+        (s0, v0, T, x_e(T)), each (N,).
     """
-    return _trajectories(s0, v0, a, t, s_e, _unit_times(int(m)), float(extent[0]),
-                         float(extent[1]), float(v_max))
+    return _states(float(s_m), float(speed_mps), r_s, r_v, r_t, a, float(pos_m),
+                   float(speed_box_mps), float(horizon_s), float(v_max))
+
+
+@numba.njit(cache=True)
+def _states(s_m, speed, r_s, r_v, r_t, a, pos, box, horizon, v_max):
+    """_initial_states' loop: the numpy code's operations in its order (np.clip as
+    minimum(maximum(v, 0), v_max))."""
+    n = r_s.shape[0]
+    s0, v0, t, s_e = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    pos_lo, pos_span = -pos, pos - -pos
+    box_lo, box_span = -box, box - -box
+    t_span = horizon - 0.0
+    for i in range(n):
+        s0[i] = s_m + (pos_lo + pos_span * r_s[i])
+        v0[i] = np_minimum(np_maximum(speed + (box_lo + box_span * r_v[i]), 0.0), v_max)
+        t[i] = 0.0 + t_span * r_t[i]
+        s_e[i] = frs_position(s0[i], v0[i], a[i], t[i], v_max)
+    return s0, v0, t, s_e
 
 
 @cache(maxsize=8)
@@ -130,159 +151,121 @@ def _unit_times(m: int) -> np.ndarray:
     return lin
 
 
-@numba.njit(cache=True)
-def _trajectories(s0, v0, a, t, s_e, lin, e_lo, e_hi, v_max):
-    n = s0.shape[0]
-    rows = np.empty(n, np.intp)
-    n_r = 0
-    for i in range(n):
-        if s_e[i] >= e_lo and s0[i] < e_hi:
-            rows[n_r] = i
-            n_r += 1
-    m = lin.shape[0]
-    pos = np.empty((n_r, m))
-    tau = np.empty((n_r, m))
-    for j in range(n_r):
-        i = rows[j]
-        for r in range(m):
-            tau[j, r] = lin[r] * t[i]
-            pos[j, r] = frs_position(s0[i], v0[i], a[i], tau[j, r], v_max)
-    return rows[:n_r].copy(), pos, tau
+# Slack (m) of the band prefilter in count_overlaps: far above the rounding of pos = s + v·tau.
+_BAND_SLACK_M = 1e-6
+# Slack (m) of a trajectory's range: its samples lie between its ends up to their rounding
+# (speeds are never negative), far below this.
+_RANGE_SLACK_M = 1e-6
 
 
-@dataclass(frozen=True)
-class NearTable:
-    """The ego particles whose trajectories come within one table's ego extent, with their
-    overlap intervals: the part of ``count_overlaps`` that does not depend on the others, done
-    once per table and plan. One row per particle, one column per sample time; outside its
-    samples ``first`` .. ``last`` a particle's intervals are all empty (lo = +inf)."""
+def count_overlaps(table: OverlapTable, s0: np.ndarray, v0: np.ndarray, a: np.ndarray,
+                   t: np.ndarray, m: int, v_max: float, s_o: np.ndarray, v_o: np.ndarray
+                   ) -> np.ndarray:
+    """Per ego particle, how many constant-speed others on the table's path ever overlap it.
 
-    table: OverlapTable
-    inside: np.ndarray  # (n,) indices of those particles
-    lo: np.ndarray  # (n, M) m
-    hi: np.ndarray  # (n, M) m
-    tau: np.ndarray  # (n, M) s
-    n_particles: int
-    first: np.ndarray  # (n,) each particle's first sample with an interval
-    last: np.ndarray  # (n,) and its last one
-
-
-def near_table(table: OverlapTable, s_e: np.ndarray, tau: np.ndarray,
-               rows: np.ndarray | None = None, n_particles: int | None = None) -> NearTable:
-    """Look up, for the particles that reach the table's ego extent, their overlap intervals.
+    A particle's trajectory up to its time T is sampled at m times evenly from 0 to T (the
+    first is x_e(0) = s0, the last x_e(T)): position r is :func:`frs_position_at` at time
+    linspace(0, 1, m)[r]·T. An other overlaps it when at one of those times its centre (s + v
+    t) is in the table's interval at the particle's position.
 
     Args:
         table: the zone's overlap table.
-        s_e: ego centre positions (N, M) of each particle (a row) at its sample times (the
-            columns), nondecreasing along each row (speeds are never negative).
-        tau: the sample times (N, M), s, nonnegative.
-        rows, n_particles: when the rows are some of n_particles particles (those of
-            :func:`trajectories`), which ones (N,); the table's indices are then theirs.
-    """
-    e_lo, e_hi = table.ego_extent
-    lo_p, hi_p, has = table.padded
-    inside, lo, hi, tau_in, first, last = _near(
-        np.ascontiguousarray(s_e, dtype=float), np.ascontiguousarray(tau, dtype=float), e_lo,
-        e_hi, table.ego_s0, lo_p, hi_p, has)
-    if rows is not None:
-        return NearTable(table, rows[inside], lo, hi, tau_in, int(n_particles), first, last)
-    return NearTable(table, inside, lo, hi, tau_in, s_e.shape[0], first, last)
-
-
-@numba.njit(cache=True)
-def _near(s_e, tau, e_lo, e_hi, ego_s0, lo_p, hi_p, has):
-    """near_table's loop: the rows of s_e whose positions run into [e_lo, e_hi) and meet an
-    overlap at one of their samples (a lookup is finite only for ego centres in [e_lo, e_hi)),
-    with their padded lookups (OverlapTable.padded_cells), times and first and last samples
-    with an overlap."""
-    n, m = s_e.shape
-    last_cell = len(lo_p) - 2  # the table's n; the padded cells run 0..n + 1
-    inside = np.empty(n, np.intp)
-    first = np.empty(n, np.intp)
-    last = np.empty(n, np.intp)
-    cells = np.empty((n, m), np.int64)
-    n_in = 0
-    for i in range(n):
-        if not (s_e[i, m - 1] >= e_lo and s_e[i, 0] < e_hi):
-            continue
-        r0, r1 = m, -1
-        for r in range(m):
-            # GRID_M, a power of two, is a constant here: the division compiles to the
-            # multiplication by its reciprocal, which gives the same numbers
-            k = np.int64(math.floor((s_e[i, r] - ego_s0) / GRID_M))
-            k = min(max(k, -1), last_cell) + 1
-            cells[n_in, r] = k
-            if has[k]:
-                r0 = min(r0, r)
-                r1 = r
-        if r1 >= 0:
-            inside[n_in], first[n_in], last[n_in] = i, r0, r1
-            n_in += 1
-    lo = np.empty((n_in, m))
-    hi = np.empty((n_in, m))
-    tau_in = np.empty((n_in, m))
-    for j in range(n_in):
-        i = inside[j]
-        for r in range(m):
-            k = cells[j, r]
-            lo[j, r] = lo_p[k]
-            hi[j, r] = hi_p[k]
-            tau_in[j, r] = tau[i, r]
-    return inside[:n_in], lo, hi, tau_in, first[:n_in], last[:n_in]
-
-
-# Slack (m) of the band prefilter in count_overlaps: far above the rounding of pos = s + v·tau.
-_BAND_SLACK_M = 1e-6
-
-
-def count_overlaps(near: NearTable, s_o: np.ndarray, v_o: np.ndarray) -> np.ndarray:
-    """Per ego particle, how many constant-speed others on the table's path ever overlap it.
-
-    Args:
-        near: the particles near the table (``near_table``).
+        s0, v0, a, t: the particles' initial arc lengths (m), speeds (m/s, in [0, v_max]),
+            accelerations (m/s²) and times T (s, >= 0), each (N,).
+        m: samples per trajectory (>= 2).
+        v_max: the ego model's speed limit (m/s).
         s_o, v_o: the others' centres at time 0 (K,) m and speeds (K,) m/s.
 
     Returns:
         (N,) int: for each particle, the number of others overlapping it at one of its times.
     """
-    counts = np.zeros(near.n_particles, dtype=np.int64)
-    if not len(near.inside) or not len(s_o):
-        return counts
-    order = np.argsort(s_o)
-    counts[near.inside] = _count(near.lo, near.hi, near.tau, near.first, near.last,
-                                 np.asarray(s_o, dtype=float)[order],
-                                 np.asarray(v_o, dtype=float)[order], _BAND_SLACK_M)
+    counts = np.zeros(len(s0), dtype=np.int64)
+    add_overlaps(counts, table, s0, v0, a, t, m, v_max, s_o, v_o)
     return counts
 
 
+def add_overlaps(counts: np.ndarray, table: OverlapTable, s0: np.ndarray, v0: np.ndarray,
+                 a: np.ndarray, t: np.ndarray, m: int, v_max: float, s_o: np.ndarray,
+                 v_o: np.ndarray, s_e: np.ndarray | None = None) -> None:
+    """:func:`count_overlaps`' counts added to ``counts`` (N,) int64, in place; ``s_e``:
+    the particles' x_e(T) when the caller has them (computed otherwise)."""
+    if not len(s_o) or not len(s0):
+        return
+    s0, v0, a, t = (np.ascontiguousarray(x, dtype=float) for x in (s0, v0, a, t))
+    if s_e is None:
+        s_e = frs_position_at(s0, v0, a, t, v_max)
+    e_lo, e_hi = table.ego_extent
+    lo_p, hi_p, _ = table.padded
+    _count(s0, v0, a, t, np.ascontiguousarray(s_e, dtype=float), _unit_times(int(m)),
+           float(v_max), e_lo, e_hi, table.ego_s0, lo_p, hi_p, *table.padded_ranges,
+           np.asarray(s_o, dtype=float), np.asarray(v_o, dtype=float), _BAND_SLACK_M,
+           _RANGE_SLACK_M, counts)
+
+
+@numba.njit(inline="always")
+def _cell(x, ego_s0, last_cell):
+    """OverlapTable.padded_cells of one position (GRID_M, a power of two, is a constant here:
+    the division compiles to the multiplication by its reciprocal, which gives the same
+    numbers); monotone in x."""
+    k = np.int64(math.floor((x - ego_s0) / GRID_M))
+    return min(max(k, -1), last_cell) + 1
+
+
 @numba.njit(cache=True)
-def _count(lo, hi, tau, first, last, s_o, v_o, slack):
-    """count_overlaps' loop, the others sorted by s_o. Other k overlaps particle i at sample r
-    when lo[i, r] <= s_k + v_k tau[i, r] <= hi[i, r], so only if s_k lies in the particle's
-    band [min_r(lo - v_max tau), max_r(hi - v_min tau)] (widened by a slack against
-    rounding): a run of the sorted others. The test itself is then made, as written, on that
-    run only, and only at the samples first[i] .. last[i]: at the others lo is +inf and hi
-    -inf, which no finite position meets (nor do they move the band)."""
-    n = lo.shape[0]
-    v_max, v_min = v_o.max(), v_o.min()
-    out = np.zeros(n, np.int64)
-    for i in range(n):
-        r0, r1 = first[i], last[i] + 1
-        band_lo, band_hi = np.inf, -np.inf
-        for r in range(r0, r1):
-            band_lo = min(band_lo, lo[i, r] - v_max * tau[i, r])
-            band_hi = max(band_hi, hi[i, r] - v_min * tau[i, r])
-        k0 = np.searchsorted(s_o, band_lo - slack, "left")
-        k1 = np.searchsorted(s_o, band_hi + slack, "right")
+def _count(s0, v0, a, t, s_e, lin, v_max, e_lo, e_hi, ego_s0, lo_p, hi_p, lo_t, hi_t, log2,
+           s_o, v_o, slack, range_slack, counts):
+    """count_overlaps' loop, adding to ``counts``, the others sorted by s_o (a count does not
+    depend on the order of others with equal s_o).
+
+    Other k overlaps particle i at sample r when lo_r <= s_k + v_k tau_r <= hi_r, so only
+    if s_k lies in [lo_r - v_max tau_r, hi_r - v_min tau_r] for some r (v_min, v_max: the
+    others' extremes), which holds, for every r, in [least lo - max(v_max, 0) T, greatest
+    hi - min(v_min, 0) T] (widened by a slack against rounding), the extremes taken over the
+    table's cells from that of x_e(0) to that of x_e(T) (each widened by the range slack):
+    the cells of all its samples, since the positions never decrease. That is a run of the
+    sorted others, found by binary search; the test itself is then made, as written, on that
+    run only, the trajectory computed only then (a cell without an overlap has lo = +inf and
+    hi = -inf, which no finite position meets). A particle whose trajectory does not run into
+    [e_lo, e_hi), or whose cells have no overlap, is passed over at once."""
+    order = np.argsort(s_o)
+    s_o = s_o[order]
+    v_o = v_o[order]
+    v_up, v_down = max(v_o.max(), 0.0), min(v_o.min(), 0.0)
+    m = lin.shape[0]
+    last_cell = len(lo_p) - 2  # the table's n; the padded cells run 0..n + 1
+    lo = np.empty(m)
+    hi = np.empty(m)
+    tau = np.empty(m)
+    for i in range(s0.shape[0]):
+        if not (s_e[i] >= e_lo and s0[i] < e_hi):
+            continue
+        ka = _cell(s0[i] - range_slack, ego_s0, last_cell)
+        kb = max(_cell(s_e[i] + range_slack, ego_s0, last_cell), ka)
+        j = log2[kb - ka + 1]
+        kc = kb - (1 << j) + 1
+        lo_min = min(lo_t[j, ka], lo_t[j, kc])
+        if not lo_min < np.inf:
+            continue
+        hi_max = max(hi_t[j, ka], hi_t[j, kc])
+        T = t[i]
+        k0 = np.searchsorted(s_o, lo_min - v_up * T - slack, "left")
+        k1 = np.searchsorted(s_o, hi_max - v_down * T + slack, "right")
+        if k1 <= k0:
+            continue
+        for r in range(m):
+            tau_r = lin[r] * T
+            k = _cell(frs_position(s0[i], v0[i], a[i], tau_r, v_max), ego_s0, last_cell)
+            lo[r] = lo_p[k]
+            hi[r] = hi_p[k]
+            tau[r] = tau_r
         hits = 0
         for k in range(k0, k1):
-            for r in range(r0, r1):
-                pos = s_o[k] + v_o[k] * tau[i, r]
-                if pos >= lo[i, r] and pos <= hi[i, r]:
+            for r in range(m):
+                pos = s_o[k] + v_o[k] * tau[r]
+                if pos >= lo[r] and pos <= hi[r]:
                     hits += 1
                     break
-        out[i] = hits
-    return out
+        counts[i] += hits
 
 
 def warm_up() -> None:
@@ -293,13 +276,16 @@ def warm_up() -> None:
     has = lo_p <= hi_p
     for arr in (lo_p, hi_p, has):
         arr.setflags(write=False)  # as OverlapTable.padded
-    s_e = np.zeros((1, 2))
-    _, lo, hi, tau, first, last = _near(s_e, s_e.copy(), 0.0, 1.0, 0.0, lo_p, hi_p, has)
-    _count(lo, hi, tau, first, last, np.zeros(1), np.ones(1), _BAND_SLACK_M)
+    x = np.zeros(2)
+    lo_t, hi_t, log2 = (np.zeros((2, 3)), np.zeros((2, 3)), np.zeros(4, dtype=np.int64))
+    for arr in (lo_t, hi_t, log2):
+        arr.setflags(write=False)  # as OverlapTable.padded_ranges
+    _count(x, x, x, x, x, _unit_times(2), 10.0, 0.0, 1.0, 0.0, lo_p, hi_p, lo_t, hi_t, log2,
+           np.zeros(1), np.ones(1), _BAND_SLACK_M, _RANGE_SLACK_M, np.zeros(2, dtype=np.int64))
     x = np.zeros(3)
-    _trajectories(x, x, x, x, x, _unit_times(2), 0.0, 1.0, 10.0)
-    start, length, count = _hidden_stretches(np.zeros(2, dtype=bool), 0.5, 1.0, 1.0)
-    _place(start, length, count, np.zeros(int(count.sum())))
+    start, length, count, total = _hidden_stretches(np.zeros(2, dtype=bool), 0.5, 1.0, 1.0)
+    _place(start, length, count, np.zeros(total), np.zeros(total), 4.0, 8.0)
+    _initial_states(0.0, 1.0, x, x, x, x, 0.5, 0.5, 1.5, 10.0)
 
 
 def _phantoms_xy(phantoms: list[tuple[object, np.ndarray]]) -> np.ndarray:
@@ -320,9 +306,6 @@ class OccludedParticlesPlanner(Planner):
         self._tables = overlap_tables(roadmap, route, ec.length_m, ec.width_m, tr.length_m,
                                       tr.width_m, config.occluded_particles.margin_m)
         self._others = tuple(tab.zone.other for tab in self._tables)
-        if self._tables:
-            self._extent = (min(tb.ego_extent[0] for tb in self._tables),
-                            max(tb.ego_extent[1] for tb in self._tables))
 
     def _plan(self, obs: Observation) -> Command:
         cfg = self.config
@@ -334,36 +317,25 @@ class OccludedParticlesPlanner(Planner):
         u_d = desired_for(obs, cfg.desired, cfg.ego.accel_min_mps2)
         tables = self._tables
 
-        # ego particles: initial state in a box around the measurement, action, time (SPEC §6.1)
-        s0 = ego.s_m + rng.uniform(-bcfg.init_pos_m, bcfg.init_pos_m, n)
-        v0 = np.clip(ego.speed_mps + rng.uniform(-bcfg.init_speed_mps, bcfg.init_speed_mps, n),
-                     0.0, v_max)
+        # ego particles: initial state in a box around the measurement, action, time (SPEC
+        # §6.1), and the FRS points x_e(T)
+        r_s, r_v = rng.random(n), rng.random(n)
         a = sample_actions(rng, self._prev_actions, n, bcfg.transition_std_mps2,
                            bcfg.uniform_fraction, a_min, a_max)
-        t = rng.uniform(0.0, ocfg.horizon_s, n)
-        s_e = frs_position_at(s0, v0, a, t, v_max)  # the FRS points x_e(T)
+        s0, v0, t, s_e = _initial_states(ego.s_m, ego.speed_mps, r_s, r_v, rng.random(n), a,
+                                         bcfg.init_pos_m, bcfg.init_speed_mps, ocfg.horizon_s,
+                                         v_max)
         m = int(np.ceil(ocfg.horizon_s / _CHECK_DT_S)) + 1
 
         # phantoms over every occluded stretch of every conflicting movement
         hits = np.zeros(n, dtype=np.int64)
         n_phantoms = 0
         phantoms = []  # (movement, centres) per table, for the explanation
-        near: dict[int, NearTable] = {}  # per table, looked up only when something is on it
 
-        traj: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # built on first use
-
-        def near_of(i: int) -> NearTable:
-            nonlocal traj
-            if traj is None:
-                # the trajectories up to T, sampled at most _CHECK_DT_S apart: "never
-                # overlaps" is tested at every sample (the first one is x_e(0) = s0, the last
-                # one x_e(T)); only of the particles that may reach some table's ego extent
-                # (near_table would pass over the others)
-                traj = trajectories(s0, v0, a, t, s_e, m, self._extent, v_max)
-            if i not in near:
-                rows, s_traj, tau = traj
-                near[i] = near_table(tables[i], s_traj, tau, rows, n)
-            return near[i]
+        def add(i: int, s_o: np.ndarray, v_o: np.ndarray, counts: np.ndarray) -> None:
+            # the trajectories up to T, sampled at most _CHECK_DT_S apart: "never overlaps"
+            # is tested at every sample (the first one is x_e(0) = s0, the last one x_e(T))
+            add_overlaps(counts, tables[i], s0, v0, a, t, m, v_max, s_o, v_o, s_e)
 
         ds = ocfg.lane_sample_m
         seen, first = paths_visible(obs.visibility, self._others, ds)
@@ -374,7 +346,7 @@ class OccludedParticlesPlanner(Planner):
             n_phantoms += len(s_o)
             phantoms.append((mv, s_o))
             if len(s_o):
-                hits += count_overlaps(near_of(i), s_o, v_o)
+                add(i, s_o, v_o, hits)
         w_s = 1.0 - hits / n_phantoms if n_phantoms else np.ones(n)
 
         # observed vehicles: their measured speed, held; overlapping one rules the particle out
@@ -382,7 +354,8 @@ class OccludedParticlesPlanner(Planner):
             for z, s_c in candidate_zones(tuple(tb.zone for tb in tables), veh.lane_id,
                                           veh.lane_pos_m, veh.length_m):
                 i = next(k for k, tb in enumerate(tables) if tb.zone is z)
-                hit = count_overlaps(near_of(i), np.array([s_c]), np.array([veh.speed_mps]))
+                hit = np.zeros(n, dtype=np.int64)
+                add(i, np.array([s_c]), np.array([veh.speed_mps]), hit)
                 w_s = np.where(hit > 0, 0.0, w_s)
 
         w_d = desired_weight(a, u_d, bcfg.sigma_u_mps2)

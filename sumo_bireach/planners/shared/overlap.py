@@ -65,6 +65,18 @@ class OverlapTable:
         return out
 
     @functools.cached_property
+    def padded_ranges(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Range queries on :attr:`padded`'s lo and hi in O(1): (least lo (L, n + 2), greatest
+        hi (L, n + 2), floor(log2(k)) for k = 0 .. n + 2): the extremes of the padded entries
+        a .. b (a <= b) are those of rows j = floor(log2(b - a + 1)) at a and at b - 2^j + 1
+        (a sparse table)."""
+        lo, hi, _ = self.padded
+        out = _sparse_tables(lo, hi)
+        for arr in out:
+            arr.setflags(write=False)
+        return out
+
+    @functools.cached_property
     def ego_extent(self) -> tuple[float, float]:
         """First and last ego centre position (m) of any overlap; (inf, -inf) if there is none."""
         k = np.flatnonzero(self.lo <= self.hi)
@@ -155,8 +167,35 @@ def _overlap_hull(reach2, e_xy, e_cos, e_sin, o_xy, o_cos, o_sin, s_o, la, wa, l
     return lo, hi
 
 
+@numba.njit(cache=True)
+def _sparse_tables(lo, hi):
+    """OverlapTable.padded_ranges: row j of each table holds the least lo (greatest hi) of
+    the 2^j entries from each position on (where that many remain)."""
+    n = lo.shape[0]
+    levels = 1
+    while (1 << levels) <= n:
+        levels += 1
+    lo_t = np.full((levels, n), np.inf)
+    hi_t = np.full((levels, n), -np.inf)
+    lo_t[0] = lo
+    hi_t[0] = hi
+    for j in range(1, levels):
+        half = 1 << (j - 1)
+        for i in range(n - (1 << j) + 1):
+            lo_t[j, i] = min(lo_t[j - 1, i], lo_t[j - 1, i + half])
+            hi_t[j, i] = max(hi_t[j - 1, i], hi_t[j - 1, i + half])
+    log2 = np.zeros(n + 1, np.int64)
+    for k in range(2, n + 1):
+        log2[k] = log2[k // 2] + 1
+    return lo_t, hi_t, log2
+
+
 def warm_up() -> None:
-    """Load (or, the first time on a machine, compile) the compiled loop with the argument
+    """Load (or, the first time on a machine, compile) the compiled loops with the argument
     types the tables pass."""
     one, xy = np.ones(1), np.zeros((1, 2))
     _overlap_hull(1.0, xy, one, one, xy, one, one, one, 1.0, 1.0, 1.0, 1.0)
+    lo, hi = np.array([np.inf, 1.0, np.inf]), np.array([-np.inf, 1.0, -np.inf])
+    for arr in (lo, hi):
+        arr.setflags(write=False)  # as OverlapTable.padded
+    _sparse_tables(lo, hi)

@@ -95,8 +95,6 @@ PLANNER_PARTS: tuple[tuple[str, str], ...] = (
     # occluded-particles
     ("phantoms", "sumo_bireach.planners.occluded_particles:sample_phantoms"),
     ("phantoms", "sumo_bireach.planners.occluded_particles:phantoms_on"),
-    ("near tables", "sumo_bireach.planners.occluded_particles:near_table"),
-    ("trajectories", "sumo_bireach.planners.occluded_particles:trajectories"),
     ("count overlaps", "sumo_bireach.planners.occluded_particles:count_overlaps"),
     # the oracle
     ("s-t search", "sumo_bireach.planners.shared.st_search:plan_from"),
