@@ -464,12 +464,13 @@ def _held_then_brake(s0, v0, a, hold_s, a_brake, t, v_max):
 def test_fused_checks_equal_the_plans_checked_one_by_one(rm, seed):
     """admissible (held plan first, the braking plan only where the held one is not clear, in
     one compiled pass) decides as plans_clear does on both plan_positions' plans; the compiled
-    leader check as the gaps of the numpy plans; the choice of the command as argmin's. On every
-    gate of a real network's routes, with random states, phantoms and observed vehicles."""
+    leader check as the gaps of the numpy plans; the planner's search (candidates by distance
+    to u_d until one passes both) picks argmin's choice among those that pass. On every gate
+    of a real network's routes, with random states, phantoms and observed vehicles."""
     from sumo_bireach.planners.leading_edge import (
         _CHECK_T,
-        _closest,
         candidates_with,
+        first_admissible,
         plan_positions,
     )
     from sumo_bireach.planners.shared.gates import plans_clear
@@ -517,12 +518,19 @@ def test_fused_checks_equal_the_plans_checked_one_by_one(rm, seed):
         assert np.array_equal(leader_safe(s0, v0, cands, leaders, 4.5, 0.5, DT, A_MIN, 13.9), ok)
         leader_verdicts += np.bincount(ok.astype(int), minlength=2)
 
-        for mask in (got, ok, np.zeros(len(cands), dtype=bool), np.ones(len(cands), dtype=bool)):
-            k_safe, k_u_d = _closest(cands, mask, u_d)
-            assert k_u_d == np.argmin(np.abs(cands - u_d))
-            if mask.any():
-                safe = cands[mask]
-                assert cands[k_safe] == safe[np.argmin(np.abs(safe - u_d))]
+        # the planner's search: the admissible candidate closest to u_d, as argmin picks it
+        order = np.argsort(np.abs(cands - u_d), kind="stable")
+        for lead in (leaders, []):
+            both = got & (ok if lead else True)
+            k = first_admissible(s0, v0, cands, order, gates, agents, lead, 4.5, 0.5, DT, A_MIN,
+                                 13.9)
+            if both.any():
+                safe = cands[both]
+                assert cands[k] == safe[np.argmin(np.abs(safe - u_d))]
+                assert (k == np.argmin(np.abs(cands - u_d))) == both[np.argmin(np.abs(cands - u_d))]
             else:
-                assert k_safe == -1
+                assert k == -1
+        no_gates = first_admissible(s0, v0, cands, order, gates, [Agents() for _ in gates],
+                                    leaders, 4.5, 0.5, DT, A_MIN, 13.9)
+        assert no_gates == (order[ok[order]][0] if ok.any() else -1)
     assert verdicts.min() > 20 and leader_verdicts.min() > 20  # both verdicts, many times

@@ -94,7 +94,9 @@ def warm_up() -> None:
                     np.zeros(1, dtype=np.int64), _CHECK_T)
     leader_safe(0.0, 1.0, np.zeros(2), [(10.0, 1.0, 4.5)], 4.5, 1.0, 0.1, -6.0, 10.0)
     cands = candidates_with(np.arange(3.0), 0.5)
-    _closest(cands, np.ones(len(cands), dtype=bool), 0.5)
+    for leaders in ([], [(10.0, 1.0, 4.5)]):  # the planner's search, without any gate
+        first_admissible(0.0, 1.0, cands, np.arange(len(cands)), [], [], leaders, 4.5, 1.0,
+                         0.1, -6.0, 10.0)
 
 
 def candidates_with(grid: np.ndarray, u_d: float) -> np.ndarray:
@@ -131,23 +133,6 @@ def _insert_ascending(grid, u_d):
     return True, out
 
 
-@numba.njit(cache=True)
-def _closest(cands, ok, u_d):
-    """(index of the admissible candidate closest to u_d, -1 if none; index of the candidate
-    closest to u_d): ``np.argmin(np.abs(x - u_d))`` over each set, its first minimum (a NaN
-    distance first of all, as argmin takes it)."""
-    best_ok, d_ok = -1, np.inf
-    best, d_all = -1, np.inf
-    nan_ok = nan_all = False
-    for i in range(cands.shape[0]):
-        d = abs(cands[i] - u_d)
-        if not nan_all and (best < 0 or d < d_all or d != d):
-            best, d_all, nan_all = i, d, d != d
-        if ok[i] and not nan_ok and (best_ok < 0 or d < d_ok or d != d):
-            best_ok, d_ok, nan_ok = i, d, d != d
-    return best_ok, best
-
-
 def admissible(s0: float, v0: float, cands: np.ndarray, gates: list[Gate] | tuple[Gate, ...],
                agents: list[Agents], dt: float, a_min: float, v_max: float) -> np.ndarray:
     """Which candidate accelerations are admissible (C,) bool.
@@ -178,32 +163,41 @@ def admissible(s0: float, v0: float, cands: np.ndarray, gates: list[Gate] | tupl
 @numba.njit(cache=True)
 def _admissible(s0, v0, cands, dt, a_stop, v_max, s0_c, standing, inv_grid, lo_g, hi_g, first,
                 last, g_clear, o_clear, sets, has, tracks, owner, t):
-    """admissible's loop: per candidate the rows of :func:`_plan_positions` (without a go
-    acceleration: plan 0 held, plan 1 held for dt and then ``a_stop``), each checked by
-    :func:`~sumo_bireach.planners.shared.gates.row_clear` as
-    :func:`~sumo_bireach.planners.shared.gates.plans_clear` checks it; plan 1 only where
-    plan 0 is not clear (its samples up to dt are plan 0's)."""
+    """admissible's loop: :func:`_candidate_clear` of every candidate."""
     n_c, n_t = cands.shape[0], t.shape[0]
     front, track, finite = prepare_clear(sets, has, tracks, t)
     ok = np.zeros(n_c, dtype=np.bool_)
     row = np.empty(n_t)
     cell = np.empty(n_t, dtype=np.int64)
     for c in range(n_c):
-        a = cands[c]
-        for j in range(n_t):
-            row[j] = frs_position(s0, v0, a, t[j], v_max)
-        if row_clear(row, cell, s0_c, standing, inv_grid, lo_g, hi_g, first, last, g_clear,
-                     o_clear, front, has, track, owner, finite):
-            ok[c] = True
-            continue
-        s1 = frs_position(s0, v0, a, dt, v_max)
-        v1 = frs_speed(v0, a, dt, v_max)
-        for j in range(n_t):
-            if t[j] > dt:
-                row[j] = frs_position(s1, v1, a_stop, np_maximum(t[j] - dt, 0.0), v_max)
-        ok[c] = row_clear(row, cell, s0_c, standing, inv_grid, lo_g, hi_g, first, last,
-                          g_clear, o_clear, front, has, track, owner, finite)
+        ok[c] = _candidate_clear(cands[c], s0, v0, dt, a_stop, v_max, row, cell, s0_c,
+                                 standing, inv_grid, lo_g, hi_g, first, last, g_clear, o_clear,
+                                 front, has, track, owner, finite, t)
     return ok
+
+
+@numba.njit(cache=True)
+def _candidate_clear(a, s0, v0, dt, a_stop, v_max, row, cell, s0_c, standing, inv_grid, lo_g,
+                     hi_g, first, last, g_clear, o_clear, front, has, track, owner, finite, t):
+    """Whether candidate ``a`` is admissible: the rows of :func:`_plan_positions` (without a
+    go acceleration: plan 0 held, plan 1 held for dt and then ``a_stop``), each checked by
+    :func:`~sumo_bireach.planners.shared.gates.row_clear` as
+    :func:`~sumo_bireach.planners.shared.gates.plans_clear` checks it (after
+    :func:`~sumo_bireach.planners.shared.gates.prepare_clear`); plan 1 only where plan 0 is
+    not clear (its samples up to dt are plan 0's). ``row`` and ``cell`` are scratch space."""
+    n_t = t.shape[0]
+    for j in range(n_t):
+        row[j] = frs_position(s0, v0, a, t[j], v_max)
+    if row_clear(row, cell, s0_c, standing, inv_grid, lo_g, hi_g, first, last, g_clear,
+                 o_clear, front, has, track, owner, finite):
+        return True
+    s1 = frs_position(s0, v0, a, dt, v_max)
+    v1 = frs_speed(v0, a, dt, v_max)
+    for j in range(n_t):
+        if t[j] > dt:
+            row[j] = frs_position(s1, v1, a_stop, np_maximum(t[j] - dt, 0.0), v_max)
+    return row_clear(row, cell, s0_c, standing, inv_grid, lo_g, hi_g, first, last, g_clear,
+                     o_clear, front, has, track, owner, finite)
 
 
 def leader_safe(s0: float, v0: float, cands: np.ndarray, leaders: list[tuple[float, float, float]],
@@ -215,39 +209,98 @@ def leader_safe(s0: float, v0: float, cands: np.ndarray, leaders: list[tuple[flo
     cands = np.asarray(cands, dtype=float)
     if not leaders:
         return np.ones(len(cands), dtype=bool)
+    return _leader_safe(float(s0), float(v0), cands, *_leader_inputs(v0, cands, leaders, dt,
+                                                                      a_min, v_max),
+                        float(ego_length_m), float(margin_m), float(dt), float(a_min),
+                        float(v_max))
+
+
+def _leader_inputs(v0: float, cands: np.ndarray, leaders: list[tuple[float, float, float]],
+                   dt: float, a_min: float, v_max: float) -> tuple[np.ndarray, np.ndarray]:
+    """The leaders (L, 3) and the times of their check: up to the fastest candidate's stop."""
     v_hi = min(max(v0, 0.0) + max(float(cands.max()), 0.0) * dt, v_max)
     t = np.arange(0.0, dt + v_hi / -a_min + 2 * _CHECK_DT_S, _CHECK_DT_S)
-    return _leader_safe(float(s0), float(v0), cands, np.array(leaders, dtype=float).reshape(-1, 3),
-                        float(ego_length_m), float(margin_m), float(dt), float(a_min),
-                        float(v_max), t)
+    return np.array(leaders, dtype=float).reshape(-1, 3), t
 
 
 @numba.njit(cache=True)
-def _leader_safe(s0, v0, cands, leaders, ego_length, margin, dt, a_min, v_max, t):
-    """leader_safe's loop: per candidate and time :func:`held_then_brake`'s position (the
-    arithmetic of frs_const_accel, in the numpy code's order), and every leader's gap
-    s_l + v_l·t − s_e − (ego length + its length)/2 − margin, which must stay above 0."""
-    n_c, n_t = cands.shape[0], t.shape[0]
-    ok = np.ones(n_c, dtype=np.bool_)
-    for c in range(n_c):
-        a = cands[c]
-        s_hold = frs_position(s0, v0, a, dt, v_max)
-        v_hold = frs_speed(v0, a, dt, v_max)
-        for q in range(n_t):
-            tq = t[q]
-            if tq <= dt:
-                s_e = frs_position(s0, v0, a, np_minimum(tq, dt), v_max)
-            else:
-                s_e = frs_position(s_hold, v_hold, a_min, np_maximum(tq - dt, 0.0), v_max)
-            for m in range(leaders.shape[0]):
-                gap = leaders[m, 0] + leaders[m, 1] * tq - s_e \
-                    - 0.5 * (ego_length + leaders[m, 2]) - margin
-                if not gap > 0.0:
-                    ok[c] = False
-                    break
-            if not ok[c]:
-                break
+def _leader_safe(s0, v0, cands, leaders, t, ego_length, margin, dt, a_min, v_max):
+    """leader_safe's loop: :func:`_candidate_behind` of every candidate."""
+    ok = np.ones(cands.shape[0], dtype=np.bool_)
+    for c in range(cands.shape[0]):
+        ok[c] = _candidate_behind(cands[c], s0, v0, leaders, t, ego_length, margin, dt, a_min,
+                                  v_max)
     return ok
+
+
+@numba.njit(cache=True)
+def _candidate_behind(a, s0, v0, leaders, t, ego_length, margin, dt, a_min, v_max):
+    """Whether candidate ``a`` stays behind the leaders: at every time its position held for
+    dt and then braking at a_min (frs_const_accel's arithmetic, in the order of the numpy code
+    it replaced) leaves every leader's gap s_l + v_l·t − s_e − (ego length + its length)/2 −
+    margin above 0."""
+    s_hold = frs_position(s0, v0, a, dt, v_max)
+    v_hold = frs_speed(v0, a, dt, v_max)
+    for q in range(t.shape[0]):
+        tq = t[q]
+        if tq <= dt:
+            s_e = frs_position(s0, v0, a, np_minimum(tq, dt), v_max)
+        else:
+            s_e = frs_position(s_hold, v_hold, a_min, np_maximum(tq - dt, 0.0), v_max)
+        for m in range(leaders.shape[0]):
+            gap = leaders[m, 0] + leaders[m, 1] * tq - s_e \
+                - 0.5 * (ego_length + leaders[m, 2]) - margin
+            if not gap > 0.0:
+                return False
+    return True
+
+
+def first_admissible(s0: float, v0: float, cands: np.ndarray, order: np.ndarray,
+                     gates: list[Gate] | tuple[Gate, ...], agents: list[Agents],
+                     leaders: list[tuple[float, float, float]], ego_length_m: float,
+                     margin_m: float, dt: float, a_min: float, v_max: float) -> int:
+    """The first candidate in ``order`` (indices into ``cands``) that is :func:`admissible`
+    and :func:`leader_safe`, -1 if none is: the same verdicts, each candidate checked only
+    until one passes."""
+    cands = np.asarray(cands, dtype=float)
+    inputs = clear_inputs(_CHECK_T, gates, agents, s0, v0)
+    lead = _leader_inputs(v0, cands, leaders, dt, a_min, v_max) if leaders else _NO_LEADERS
+    return int(_first_admissible(np.asarray(order, dtype=np.int64), float(s0), float(v0),
+                                 cands, float(dt), float(a_min), float(v_max),
+                                 inputs is not None, *lead, float(ego_length_m),
+                                 float(margin_m), *(inputs or _NO_GATES)))
+
+
+_NO_LEADERS = (np.zeros((0, 3)), np.zeros(0))
+# clear_inputs' types, for a check with nothing that may come through any zone (not made)
+_NO_GATES = (0.0, False, 1.0, np.full((1, 2), np.inf), np.full((1, 2), -np.inf),
+             np.full(1, 2, dtype=np.int64), np.full(1, -1, dtype=np.int64), np.zeros(1),
+             np.zeros(1), np.zeros((1, 4)), np.zeros(1, dtype=np.bool_), np.zeros((0, 4)),
+             np.zeros(0, dtype=np.int64), _CHECK_T)
+
+
+@numba.njit(cache=True)
+def _first_admissible(order, s0, v0, cands, dt, a_stop, v_max, check_gates, leaders, lead_t,
+                      ego_length, margin, s0_c, standing, inv_grid, lo_g, hi_g, first, last,
+                      g_clear, o_clear, sets, has, tracks, owner, t):
+    """first_admissible's loop: :func:`_candidate_behind`, then (``check_gates``)
+    :func:`_candidate_clear`, candidate by candidate in ``order``."""
+    n_t = t.shape[0]
+    front, track, finite = prepare_clear(sets, has, tracks, t)
+    row = np.empty(n_t)
+    cell = np.empty(n_t, dtype=np.int64)
+    for k in order:
+        a = cands[k]
+        if leaders.shape[0] and not _candidate_behind(a, s0, v0, leaders, lead_t, ego_length,
+                                                      margin, dt, a_stop, v_max):
+            continue
+        if check_gates and not _candidate_clear(a, s0, v0, dt, a_stop, v_max, row, cell, s0_c,
+                                                standing, inv_grid, lo_g, hi_g, first, last,
+                                                g_clear, o_clear, front, has, track, owner,
+                                                finite, t):
+            continue
+        return k
+    return -1
 
 
 def _phantoms_xy(gates: list[Gate], s_c: list[float]) -> np.ndarray:
@@ -312,21 +365,30 @@ class LeadingEdgePlanner(Planner):
                     agents[k].observed.append((s_o, veh.speed_mps))
 
         cands = candidates_with(self._grid, u_d)
-        ok = admissible(ego.s_m, ego.speed_mps, cands, active, agents, dt, a_min, v_max)
-        ok &= leader_safe(ego.s_m, ego.speed_mps, cands, leaders, ego.length_m, lcfg.margin_m, dt,
-                          a_min, v_max)
-        k_safe, k_u_d = _closest(cands, ok, float(u_d))
-        failsafe = k_safe < 0
-        accel = a_min if failsafe else float(cands[k_safe])
-        u_d_ok = bool(ok[k_u_d])
+        # the admissible candidate closest to u_d (the first of equals): the candidates in that
+        # order, until one is admissible; the whole admissible set only for the explanation
+        order = np.argsort(np.abs(cands - u_d), kind="stable")
+        k = first_admissible(ego.s_m, ego.speed_mps, cands, order, active, agents, leaders,
+                             ego.length_m, lcfg.margin_m, dt, a_min, v_max)
+        failsafe = k < 0
+        accel = a_min if failsafe else float(cands[k])
+        u_d_ok = k >= 0 and k == order[0]  # (u_d's own candidate is the first in the order)
+
+        def safe_accels() -> np.ndarray:
+            ok = admissible(ego.s_m, ego.speed_mps, cands, active, agents, dt, a_min, v_max)
+            ok &= leader_safe(ego.s_m, ego.speed_mps, cands, leaders, ego.length_m,
+                              lcfg.margin_m, dt, a_min, v_max)
+            return cands[ok]
+
         explain = LazyExplain({
             "u_d": u_d,
             "phantom_movements": tuple(ph_mv),
             "phantom_s": np.array(ph_s, dtype=float),
             "phantom_arrival_s": np.array(ph_t, dtype=float),
             "candidates": cands,
-            "safe_accels": cands[ok],
             "chosen": accel,
             "failsafe": failsafe,
-        }, {"phantoms_xy": lambda: _phantoms_xy(active, ph_s)}, order=("u_d", "phantoms_xy"))
+        }, {"phantoms_xy": lambda: _phantoms_xy(active, ph_s), "safe_accels": safe_accels},
+            order=("u_d", "phantoms_xy", "phantom_movements", "phantom_s", "phantom_arrival_s",
+                   "candidates", "safe_accels"))
         return Command(accel, risk=float(not u_d_ok), explain=explain)
