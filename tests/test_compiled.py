@@ -26,7 +26,7 @@ COMPILED = {
     "sumo_bireach.geometry.footprint": ("quad_distances",),
     # (_visible_fraction is compiled into _weigh_zones)
     "sumo_bireach.planners.shared.reachability": ("_states_pairs", "_weigh_zones"),
-    "sumo_bireach.planners.shared.particles": ("_transition", "_weigh_resample",
+    "sumo_bireach.planners.shared.particles": ("_transition", "_weigh_resample", "_exponent",
                                                 "_command_ascending", "_lowest_mean",
                                                 "_command_of_sorted"),
     # (neighbour_ranges and its within_bound are compiled into both)

@@ -104,6 +104,13 @@ def test_desired_weight_is_eq_11():
     a = np.array([-6.0, -1.0, 0.0, 0.5, 2.5])
     np.testing.assert_allclose(desired_weight(a, 0.5, 1.0), np.exp(-((0.5 - a) ** 2) / 2.0))
     np.testing.assert_allclose(desired_weight(a, 0.5, 2.0), np.exp(-((0.5 - a) ** 2) / 8.0))
+    # the compiled exponent is the numpy expression's, bit for bit
+    x = np.random.default_rng(3).uniform(A_MIN - 1.0, A_MAX + 1.0, 5000)
+    for u_d, sigma in ((0.5, 0.3), (-2.7, 1.7), (1e-3, 0.05)):
+        d = (x - u_d) * (1.0 / sigma)
+        d *= d
+        d *= -0.5
+        assert desired_weight(x, u_d, sigma).tobytes() == np.exp(d).tobytes()
 
 
 def test_combined_weight_is_eq_12():

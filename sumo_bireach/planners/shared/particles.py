@@ -172,10 +172,20 @@ def desired_weight(a: np.ndarray, u_d: float, sigma_u: float) -> np.ndarray:
         u_d: the desired action at the current state (m/s²).
         sigma_u: scale σ_u (m/s²).
     """
-    d = (np.asarray(a, dtype=float) - u_d) * (1.0 / sigma_u)
-    d *= d
-    d *= -0.5
+    d = _exponent(np.asarray(a, dtype=float), float(u_d), 1.0 / sigma_u)
     return np.exp(d, out=d)
+
+
+@numba.njit(cache=True)
+def _exponent(a, u_d, inv_sigma):
+    """desired_weight's exponent −δ²/(2σ_u²): the numpy code's operations in its order
+    ((a − u_d)·(1/σ_u), squared, times −0.5); numpy's exp then takes it."""
+    d = np.empty(a.shape[0])
+    for i in range(a.shape[0]):
+        x = (a[i] - u_d) * inv_sigma
+        x = x * x
+        d[i] = x * -0.5
+    return d
 
 
 def combined_weight(w_s: np.ndarray, w_d: np.ndarray, eps: float) -> np.ndarray:
@@ -355,7 +365,10 @@ def _weigh_resample(a, w_s, w_d, eps, risk_term, u, n):
             for i in range(m):
                 c[i] = i + 1.0
             total = float(m)
-    # ceil(c_i·n/total − u) differenced, the last one exactly n (see resample)
+    # ceil(c_i·n/total − u) differenced, the last one exactly n (see resample). Each particle
+    # writes its action at the next free position whether or not it has a copy there: one
+    # without is overwritten by the next that has (the last one's copies reach n), so the
+    # frequent counts 0 and 1 cost no branch
     scale = n / total
     out = np.empty(n)
     prev = 0
@@ -363,7 +376,9 @@ def _weigh_resample(a, w_s, w_d, eps, risk_term, u, n):
         k = n if i == m - 1 else np.int64(np.ceil(c[i] * scale - u))
         k = min(max(k, 0), n)
         ai = a[i]
-        for q in range(prev, k):
+        if prev < n:
+            out[prev] = ai
+        for q in range(prev + 1, k):
             out[q] = ai
         prev = max(prev, k)
     return w, out
@@ -476,6 +491,7 @@ def resample_select(a: np.ndarray, w_s: np.ndarray, w_d: np.ndarray, eps: float,
 def warm_up() -> None:
     """Load (or compile) the compiled loops with the argument types the filters pass."""
     sample_actions(np.random.default_rng(0), np.zeros(24), 24, 0.1, 0.25, -1.0, 1.0)
+    desired_weight(np.zeros(24), 0.5, 1.0)
     x = np.linspace(-1.0, 1.0, 24)
     select_action(x[::-1].copy(), 0.1, 0.05, Clusterer.FAST, False, 0.0, -1.0)
     select_command(x[::-1].copy(), 0.1, 0.05, Clusterer.FAST, False, 0.0, -1.0)

@@ -182,14 +182,13 @@ def _states_pairs(r, a, s_c, v_c, init_pos, init_speed, horizon, vo_min, vo_max,
                   inv_grid, n_grid, zone_start, zone_list, match_x, dmatch_x, nz):
     """ReachGeometry.states_pairs' loop. Per particle: the initial-state box and
     :func:`frs_position` (the operations, in their order, of the numpy code they replaced);
-    then grid cell k = trunc(s_T / GRID_M) clipped to the grid and, per zone of the cell, the
-    matching point dmatch·(x - k) + match (cell coordinates)."""
+    then grid cell k = trunc(s_T / GRID_M) clipped to the grid (and the pairs counted); in a
+    second pass, per zone of the cell, the matching point dmatch·(x - k) + match (cell
+    coordinates), x = s_T / GRID_M."""
     n = r.shape[1]
     s_T = np.empty(n)
     reach_x = np.empty(n)
-    pi = np.empty(n * nz, np.intp)
-    jj = np.empty(n * nz, np.intp)
-    xm = np.empty(n * nz)
+    cell = np.empty(n, np.int64)
     pos2, pos0 = 2.0 * init_pos, s_c - init_pos
     spd2, spd0 = 2.0 * init_speed, v_c - init_speed
     vo_span = vo_max - vo_min
@@ -203,17 +202,27 @@ def _states_pairs(r, a, s_c, v_c, init_pos, init_speed, horizon, vo_min, vo_max,
         reach_x[i] = (v_o * T) * inv_ds
         s = frs_position(s0, v0, a[i], T, v_max)
         s_T[i] = s
-        x = s * inv_grid
-        k = min(max(np.int64(x), 0), n_grid - 1)
-        frac = x - k
-        for q in range(zone_start[k], zone_start[k + 1]):
+        k = min(max(np.int64(s * inv_grid), 0), n_grid - 1)
+        cell[i] = k
+        n_pair += zone_start[k + 1] - zone_start[k]
+    pi = np.empty(n_pair, np.intp)
+    jj = np.empty(n_pair, np.intp)
+    xm = np.empty(n_pair)
+    p = 0
+    for i in range(n):
+        k = cell[i]
+        q0, q1 = zone_start[k], zone_start[k + 1]
+        if q0 == q1:
+            continue
+        frac = s_T[i] * inv_grid - k
+        for q in range(q0, q1):
             j = zone_list[q]
             flat = k * nz + j
-            pi[n_pair] = i
-            jj[n_pair] = j
-            xm[n_pair] = dmatch_x[flat] * frac + match_x[flat]
-            n_pair += 1
-    return s_T, reach_x, pi[:n_pair].copy(), jj[:n_pair].copy(), xm[:n_pair].copy()
+            pi[p] = i
+            jj[p] = j
+            xm[p] = dmatch_x[flat] * frac + match_x[flat]
+            p += 1
+    return s_T, reach_x, pi, jj, xm
 
 
 @numba.njit(cache=True)
