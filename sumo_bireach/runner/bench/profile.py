@@ -87,15 +87,18 @@ PLANNER_PARTS: tuple[tuple[str, str], ...] = (
     ("plan check", "sumo_bireach.planners.shared.gates:plans_clear"),
     ("leader check", "sumo_bireach.planners.leading_edge:leader_safe"),
     ("admissible, rest", "sumo_bireach.planners.leading_edge:admissible"),
+    ("admissible search", "sumo_bireach.planners.leading_edge:first_admissible"),
     ("gate threats", "sumo_bireach.planners.bireach_plus:BireachPlusPlanner._threats"),
     ("plans", "sumo_bireach.planners.bireach_plus:BireachPlusPlanner._comfort_plans"),
     ("plans", "sumo_bireach.planners.bireach_plus:BireachPlusPlanner._emergency_plan"),
     ("gate check, rest", "sumo_bireach.planners.bireach_plus:BireachPlusPlanner._clear"),
     ("gate verdicts, rest", "sumo_bireach.planners.bireach_plus:BireachPlusPlanner._verdicts"),
     # occluded-particles
+    ("closed-form FRS", "sumo_bireach.planners.occluded_particles:_initial_states"),
     ("phantoms", "sumo_bireach.planners.occluded_particles:sample_phantoms"),
     ("phantoms", "sumo_bireach.planners.occluded_particles:phantoms_on"),
     ("count overlaps", "sumo_bireach.planners.occluded_particles:count_overlaps"),
+    ("count overlaps", "sumo_bireach.planners.occluded_particles:add_overlaps"),
     # the oracle
     ("s-t search", "sumo_bireach.planners.shared.st_search:plan_from"),
 )
