@@ -23,6 +23,7 @@ cost less than it.
 from __future__ import annotations
 
 import functools
+import gc
 import importlib
 import json
 import sys
@@ -269,14 +270,22 @@ def _profile(config: Config, planners: list[str], networks: list[NetworkRef], sc
             # every planner pays its own per-route work (zones, tables), as in bench sweep's
             # fresh workers; the road maps stay loaded
             caches.clear_all()
+            # what the process holds (the emptied caches' cycles collected) is left out of
+            # the collector's passes, as a sweep's fresh worker holds little: a full pass
+            # over a long-lived process's objects would land on whichever part is running
+            gc.collect()
+            gc.freeze()
             clock.reset()
-            for rm, sc in cases:
-                t0 = time.process_time_ns()
-                res = episode(rm, sc, p, config)
-                prof.total_ns += time.process_time_ns() - t0
-                prof.episodes += 1
-                prof.steps += int(res.row.get("steps") or 0)
-                prof.errors += res.row.get("outcome") == "error"
+            try:
+                for rm, sc in cases:
+                    t0 = time.process_time_ns()
+                    res = episode(rm, sc, p, config)
+                    prof.total_ns += time.process_time_ns() - t0
+                    prof.episodes += 1
+                    prof.steps += int(res.row.get("steps") or 0)
+                    prof.errors += res.row.get("outcome") == "error"
+            finally:
+                gc.unfreeze()
             prof.own_ns = {k: v for k, v in _ordered(clock.own_ns).items()}
             prof.calls = dict(clock.calls)
             out.append(prof.record())
