@@ -8,7 +8,8 @@ ego particle's w_s is the fraction of phantoms whose footprint never overlaps th
 time over [0, T] (and 0 when an observed vehicle, held at its measured speed, does); then the
 same w_d, combined weight, resampling and DBSCAN selection as ``bireach``. Its cost grows with the
 occluded length by design; the overlap test is a compiled loop (numba) that only meets the
-phantoms of zones the particle reaches, and of those only the run that can overlap it.
+phantoms of zones the particle reaches, and of those only the run that can overlap it (a
+particle with none there is passed over before its trajectory is computed).
 """
 
 from __future__ import annotations
@@ -273,8 +274,7 @@ def warm_up() -> None:
     types the planner passes, so that a worker pays for it before it is timed."""
     lo_p = np.array([np.inf, 1.0, np.inf])
     hi_p = -lo_p
-    has = lo_p <= hi_p
-    for arr in (lo_p, hi_p, has):
+    for arr in (lo_p, hi_p):
         arr.setflags(write=False)  # as OverlapTable.padded
     x = np.zeros(2)
     lo_t, hi_t, log2 = (np.zeros((2, 3)), np.zeros((2, 3)), np.zeros(4, dtype=np.int64))
