@@ -36,9 +36,10 @@ COMPILED = {
     # (prepare_clear and row_clear are compiled into _clear and leading_edge's _admissible)
     "sumo_bireach.planners.shared.gates": ("_clear",),
     "sumo_bireach.planners.shared.lane_visibility": ("_window_edges",),
-    # (_candidate_clear and _candidate_behind are compiled into the three that use them)
-    "sumo_bireach.planners.leading_edge": ("_plan_positions", "_admissible", "_leader_safe",
-                                           "_insert_ascending", "_first_admissible"),
+    # (plan_row, _candidate_clear and _candidate_behind are compiled into the three that use
+    # them)
+    "sumo_bireach.planners.leading_edge": ("_admissible", "_leader_safe", "_insert_ascending",
+                                           "_first_admissible"),
     "sumo_bireach.planners.bireach_plus": ("_first_step", "_braking"),
     "sumo_bireach.planners.shared.overlap": ("_overlap_hull", "_sparse_tables"),
 }

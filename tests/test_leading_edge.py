@@ -414,14 +414,24 @@ def test_plans_clear_checks_the_step_into_a_zone_that_ends_past_its_clearing_poi
     assert np.array_equal(plans_clear(s, t, *args), want)
 
 
+def _plans_numpy(s0, v0, cands, t, dt, a_stop, v_max):
+    """Both plans of every candidate (2, C, T), numpy: held, and held for dt then a_stop."""
+    from sumo_bireach.planners.shared.particles import frs_const_accel
+
+    held, _ = frs_const_accel(s0, v0, cands[:, None], t[None, :], v_max)
+    s1, v1 = frs_const_accel(s0, v0, cands[:, None], dt, v_max)
+    after, _ = frs_const_accel(s1, v1, np.full_like(s1, a_stop), np.maximum(t[None, :] - dt, 0.0),
+                               v_max)
+    return np.stack([held, np.where(t[None, :] <= dt, held, after)])
+
+
 @pytest.mark.unit
 @pytest.mark.parametrize("seed", range(6))
-def test_plan_positions_and_candidates_equal_their_plain_formulation(seed):
-    """The plans assembled in place equal np.stack of np.where's (bit for bit), and the
+def test_plans_and_candidates_equal_their_plain_formulation(seed):
+    """Each plan row equals numpy's frs_const_accel and np.where (bit for bit), and the
     candidate set equals np.unique(np.append(grid, u_d)), on random states and u_d (on the
     grid, between its points, beyond it, zeros of either sign)."""
-    from sumo_bireach.planners.leading_edge import candidates_with, plan_positions
-    from sumo_bireach.planners.shared.particles import frs_const_accel
+    from sumo_bireach.planners.leading_edge import candidates_with, plan_row
 
     rng = np.random.default_rng(seed)
     grid = np.linspace(-6.0, 2.5, 43)
@@ -435,16 +445,12 @@ def test_plan_positions_and_candidates_equal_their_plain_formulation(seed):
         t = np.arange(0.0, 10.0 + 0.025, 0.05) if rng.random() < 0.5 else \
             np.sort(rng.uniform(0.0, 10.0, 50))
         dt = float(rng.choice([0.1, 0.05, 0.3]))
-        go = None if rng.random() < 0.5 else float(rng.uniform(-3.0, 2.0))
-        held, _ = frs_const_accel(s0, v0, got[:, None], t[None, :], 15.0)
-        s1, v1 = frs_const_accel(s0, v0, got[:, None], dt, 15.0)
-        tail = np.maximum(t[None, :] - dt, 0.0)
-        g = held if go is None else np.where(
-            t[None, :] <= dt, held, frs_const_accel(s1, v1, np.full_like(s1, go), tail, 15.0)[0])
-        after, _ = frs_const_accel(s1, v1, np.full_like(s1, -6.0), tail, 15.0)
-        plain = np.stack([g, np.where(t[None, :] <= dt, held, after)])
-        plans = plan_positions(s0, v0, got, t, dt, -6.0, 15.0, go_accel=go)
-        assert plans.shape == plain.shape and plans.tobytes() == plain.tobytes()
+        plain = _plans_numpy(s0, v0, got, t, dt, -6.0, 15.0)
+        row = np.empty(len(t))
+        for c, a in enumerate(got):
+            for plan in (0, 1):
+                plan_row(row, bool(plan), s0, v0, float(a), t, dt, -6.0, 15.0)
+                assert row.tobytes() == plain[plan, c].tobytes()
 
 
 def _held_then_brake(s0, v0, a, hold_s, a_brake, t, v_max):
@@ -463,7 +469,7 @@ def _held_then_brake(s0, v0, a, hold_s, a_brake, t, v_max):
 @pytest.mark.parametrize("seed", range(4))
 def test_fused_checks_equal_the_plans_checked_one_by_one(rm, seed):
     """admissible (held plan first, the braking plan only where the held one is not clear, in
-    one compiled pass) decides as plans_clear does on both plan_positions' plans; the compiled
+    one compiled pass) decides as plans_clear does on both plans made with numpy; the compiled
     leader check as the gaps of the numpy plans; the planner's search (candidates by distance
     to u_d until one passes both) picks argmin's choice among those that pass. On every gate
     of a real network's routes, with random states, phantoms and observed vehicles."""
@@ -471,7 +477,6 @@ def test_fused_checks_equal_the_plans_checked_one_by_one(rm, seed):
         _CHECK_T,
         candidates_with,
         first_admissible,
-        plan_positions,
     )
     from sumo_bireach.planners.shared.gates import plans_clear
 
@@ -495,7 +500,7 @@ def test_fused_checks_equal_the_plans_checked_one_by_one(rm, seed):
             agents.append(ag)
         u_d = float(rng.uniform(-7.0, 3.0))
         cands = candidates_with(grid, u_d)
-        plans = plan_positions(s0, v0, cands, _CHECK_T, DT, A_MIN, 13.9)
+        plans = _plans_numpy(s0, v0, cands, _CHECK_T, DT, A_MIN, 13.9)
         want = plans_clear(plans, _CHECK_T, gates, agents, s0, v0).any(axis=0)
         got = admissible(s0, v0, cands, gates, agents, DT, A_MIN, 13.9)
         assert np.array_equal(got, want)

@@ -42,49 +42,28 @@ _CHECK_T = np.arange(0.0, _CHECK_HORIZON_S + 0.5 * _CHECK_DT_S, _CHECK_DT_S)
 _CHECK_T.flags.writeable = False
 
 
-def plan_positions(s0: float, v0: float, cands: np.ndarray, t: np.ndarray, dt: float,
-                   a_min: float, v_max: float, go_accel: float | None = None,
-                   stop_accel: float | None = None) -> np.ndarray:
-    """Ego centre arc lengths (2, C, T) of the two plans of each candidate at times ``t``: the
-    candidate for one step ``dt`` and then ``go_accel`` (plan 0; None: the candidate held), and
-    the candidate for one step and then ``stop_accel`` (default ``a_min``) to a stop (plan 1).
-    Each position is :func:`~sumo_bireach.planners.shared.particles.frs_const_accel`'s, in one
-    compiled pass."""
-    cands = np.asarray(cands, dtype=float)
-    t = np.asarray(t, dtype=float)
-    a_stop = a_min if stop_accel is None else stop_accel
-    return _plan_positions(float(s0), float(v0), cands, t, float(dt), float(a_stop),
-                           float(v_max), 0.0 if go_accel is None else float(go_accel),
-                           go_accel is not None)
-
-
 @numba.njit(cache=True)
-def _plan_positions(s0, v0, cands, t, dt, a_stop, v_max, go, has_go):
-    """plan_positions' loop: per candidate and time, the held position up to dt, then the
-    continuations from the state at dt (the arithmetic of frs_const_accel, as the numpy code
-    it replaced made it)."""
-    n_c, n_t = cands.shape[0], t.shape[0]
-    out = np.empty((2, n_c, n_t))
-    for c in range(n_c):
-        a = cands[c]
-        s1 = frs_position(s0, v0, a, dt, v_max)
-        v1 = frs_speed(v0, a, dt, v_max)
-        for j in range(n_t):
-            held = frs_position(s0, v0, a, t[j], v_max)
-            if t[j] <= dt:  # held there, in both plans
-                out[0, c, j] = held
-                out[1, c, j] = held
-                continue
-            tail = np_maximum(t[j] - dt, 0.0)
-            out[0, c, j] = frs_position(s1, v1, go, tail, v_max) if has_go else held
-            out[1, c, j] = frs_position(s1, v1, a_stop, tail, v_max)
-    return out
+def plan_row(row, brake, s0, v0, a, t, dt, a_stop, v_max):
+    """One plan of candidate ``a`` into ``row`` (T,): the ego centre arc lengths at times ``t``
+    with ``a`` held (``brake`` False), or held for one step ``dt`` and then ``a_stop`` to a
+    stop (``brake`` True). Each position is
+    :func:`~sumo_bireach.planners.shared.particles.frs_const_accel`'s, its arithmetic as the
+    numpy code this replaced made it."""
+    if not brake:
+        for j in range(t.shape[0]):
+            row[j] = frs_position(s0, v0, a, t[j], v_max)
+        return
+    s1 = frs_position(s0, v0, a, dt, v_max)
+    v1 = frs_speed(v0, a, dt, v_max)
+    for j in range(t.shape[0]):
+        if t[j] <= dt:  # held there
+            row[j] = frs_position(s0, v0, a, t[j], v_max)
+        else:
+            row[j] = frs_position(s1, v1, a_stop, np_maximum(t[j] - dt, 0.0), v_max)
 
 
 def warm_up() -> None:
-    """Load (or compile) the compiled loop with the argument types the planner passes."""
-    for go in (None, 1.0):
-        plan_positions(0.0, 1.0, np.zeros(2), np.arange(3.0), 0.1, -6.0, 10.0, go)
+    """Load (or compile) the compiled loops with the argument types the planner passes."""
     grid = np.array([[np.inf, 1.0, np.inf]])
     clear, cells = np.ones(1), np.ones(1, dtype=np.int64)
     for standing in (False, True):  # as clear_inputs gives them, with the read-only times
@@ -137,8 +116,8 @@ def admissible(s0: float, v0: float, cands: np.ndarray, gates: list[Gate] | tupl
                agents: list[Agents], dt: float, a_min: float, v_max: float) -> np.ndarray:
     """Which candidate accelerations are admissible (C,) bool.
 
-    A candidate is admissible when one of its two plans (:func:`plan_positions`: held, or held
-    for one step and then braking at a_min) is clear at every zone at once
+    A candidate is admissible when one of its two plans (:func:`plan_row`: held, or held for
+    one step and then braking at a_min) is clear at every zone at once
     (:func:`~sumo_bireach.planners.shared.gates.plans_clear`), checked on a 0.05 s grid over
     10 s. One compiled pass: the held plan first, the braking plan only where the held one is
     not clear, and neither where nothing may come through any zone.
@@ -179,23 +158,17 @@ def _admissible(s0, v0, cands, dt, a_stop, v_max, s0_c, standing, inv_grid, lo_g
 @numba.njit(cache=True)
 def _candidate_clear(a, s0, v0, dt, a_stop, v_max, row, cell, s0_c, standing, inv_grid, lo_g,
                      hi_g, first, last, g_clear, o_clear, front, has, track, owner, finite, t):
-    """Whether candidate ``a`` is admissible: the rows of :func:`_plan_positions` (without a
-    go acceleration: plan 0 held, plan 1 held for dt and then ``a_stop``), each checked by
+    """Whether candidate ``a`` is admissible: its two plans (:func:`plan_row`: held, then held
+    for dt and braking at ``a_stop``), each checked by
     :func:`~sumo_bireach.planners.shared.gates.row_clear` as
     :func:`~sumo_bireach.planners.shared.gates.plans_clear` checks it (after
-    :func:`~sumo_bireach.planners.shared.gates.prepare_clear`); plan 1 only where plan 0 is
-    not clear (its samples up to dt are plan 0's). ``row`` and ``cell`` are scratch space."""
-    n_t = t.shape[0]
-    for j in range(n_t):
-        row[j] = frs_position(s0, v0, a, t[j], v_max)
+    :func:`~sumo_bireach.planners.shared.gates.prepare_clear`); the braking plan only where
+    the held one is not clear. ``row`` and ``cell`` are scratch space."""
+    plan_row(row, False, s0, v0, a, t, dt, a_stop, v_max)
     if row_clear(row, cell, s0_c, standing, inv_grid, lo_g, hi_g, first, last, g_clear,
                  o_clear, front, has, track, owner, finite):
         return True
-    s1 = frs_position(s0, v0, a, dt, v_max)
-    v1 = frs_speed(v0, a, dt, v_max)
-    for j in range(n_t):
-        if t[j] > dt:
-            row[j] = frs_position(s1, v1, a_stop, np_maximum(t[j] - dt, 0.0), v_max)
+    plan_row(row, True, s0, v0, a, t, dt, a_stop, v_max)
     return row_clear(row, cell, s0_c, standing, inv_grid, lo_g, hi_g, first, last, g_clear,
                      o_clear, front, has, track, owner, finite)
 

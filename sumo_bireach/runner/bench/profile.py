@@ -84,7 +84,6 @@ PLANNER_PARTS: tuple[tuple[str, str], ...] = (
     ("lane visibility", "sumo_bireach.planners.shared.lane_visibility:path_visibility"),
     ("lane visibility", "sumo_bireach.planners.shared.lane_visibility:paths_visible"),
     ("leading edges", "sumo_bireach.planners.shared.lane_visibility:leading_edges_within"),
-    ("plans", "sumo_bireach.planners.leading_edge:plan_positions"),
     ("plan check", "sumo_bireach.planners.shared.gates:plans_clear"),
     ("leader check", "sumo_bireach.planners.leading_edge:leader_safe"),
     ("admissible, rest", "sumo_bireach.planners.leading_edge:admissible"),
