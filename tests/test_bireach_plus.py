@@ -475,11 +475,11 @@ def test_in_constant_traffic_the_rules_for_traffic_that_reacts_never_fire(index)
 
 
 @pytest.mark.unit
-def test_first_step_and_braking_equal_their_array_formulation():
-    """The plans' compiled first step and stepped stop against the numpy code they replaced,
-    bit for bit: speeds at and off the limit, standing, NaN-free extremes, stops that end on,
-    before and after the check times."""
-    from sumo_bireach.planners.bireach_plus import _STOP_EPS_M, _braking, _first_step
+def test_first_step_go_and_braking_equal_their_array_formulation():
+    """The plans' compiled first step, go plan and stepped stop against the numpy code they
+    replaced, bit for bit: speeds at and off the limit, standing, NaN-free extremes, stops that
+    end on, before and after the check times."""
+    from sumo_bireach.planners.bireach_plus import _STOP_EPS_M, _braking, _first_step, _go_plan
     from sumo_bireach.planners.shared.particles import frs_position_at
 
     rng = np.random.default_rng(8)
@@ -506,6 +506,9 @@ def test_first_step_and_braking_equal_their_array_formulation():
         got = _first_step(s0, v0, cands, dt, t, v_max)
         for a, b in zip(got, (s1, v1, held, tail), strict=True):
             assert a.tobytes() == b.tobytes(), case
+        go = frs_position_at(s1[:, None], v1[:, None], 2.6, tail[None, :], v_max)
+        go[:, :n_first] = held
+        assert _go_plan(s1, v1, held, tail, 2.6, v_max).tobytes() == go.tobytes(), case
         after = frs_position_at(s1[:, None], v1[:, None], -decel, tail[None, :], v_max)
         r = v1 - np.floor(v1 / (decel * dt) + 1e-12) * (decel * dt)
         extra = 0.5 * dt * r - r * r / (2.0 * decel)
@@ -516,3 +519,24 @@ def test_first_step_and_braking_equal_their_array_formulation():
         after += 0.05
         assert _braking(s1, v1, tail, decel, dt, v_max, 0.05, True).tobytes() == after.tobytes()
     assert mixed > 100  # stops that end within the checked times
+
+
+@pytest.mark.unit
+def test_closest_candidate_is_numpys_first_of_equals():
+    """The compiled pick of the candidate closest to a target among a mask, against the numpy
+    expression it replaced: ties (a target halfway between two candidates, repeated candidates)
+    go to the first, as np.argmin's."""
+    from sumo_bireach.planners.bireach_plus import _closest
+
+    rng = np.random.default_rng(3)
+    ties = 0
+    for _ in range(500):
+        cands = np.round(rng.uniform(-8.0, 2.5, int(rng.integers(1, 30))) * 4) / 4
+        mask = rng.random(cands.shape[0]) < 0.6
+        mask[int(rng.integers(cands.shape[0]))] = True
+        target = float(np.round(rng.uniform(-9.0, 3.0) * 8) / 8)
+        d = np.abs(cands[mask] - target)
+        want = float(cands[mask][np.argmin(d)])
+        ties += np.unique(cands[mask][d == d.min()]).size > 1
+        assert _closest(cands, mask, target) == want
+    assert ties > 20  # equidistant candidates of different values, where the order decides

@@ -40,7 +40,8 @@ COMPILED = {
     # them)
     "sumo_bireach.planners.leading_edge": ("_admissible", "_leader_safe", "_insert_ascending",
                                            "_first_admissible"),
-    "sumo_bireach.planners.bireach_plus": ("_first_step", "_braking"),
+    "sumo_bireach.planners.bireach_plus": ("_first_step", "_braking", "_go_plan",
+                                           "_closest"),
     "sumo_bireach.planners.shared.overlap": ("_overlap_hull", "_sparse_tables"),
 }
 

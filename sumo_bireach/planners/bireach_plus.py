@@ -57,6 +57,7 @@ movement at fixed cells and checks a fixed number of candidates over a fixed hor
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
@@ -69,7 +70,7 @@ from .base import Command, EgoObs, Observation, Planner
 from .shared.conflicts import candidate_zones
 from .shared.gates import Agents, Gate, gates_for_route, plans_clear
 from .shared.lane_visibility import leading_edges_within
-from .shared.particles import frs_position, frs_position_at, np_maximum, np_minimum
+from .shared.particles import frs_position, np_maximum, np_minimum
 from .shared.reachability import BidirectionalReachability
 
 # Added to the stop plans' positions (m) beyond their exact stepped stop: rounding only.
@@ -138,7 +139,7 @@ def refuge(gates: list[Gate], clear_of: dict[int, float], s0: float) -> float | 
     the route (a median, a wide junction's middle) where a standing ego overlaps no other
     movement; None when the zones ahead leave none."""
     spans = sorted((g.table.ego_extent[0], clear_of[id(g)]) for g in gates
-                   if np.isfinite(g.table.ego_extent[0]))
+                   if math.isfinite(g.table.ego_extent[0]))
     if not spans:
         return None
     reach = spans[0][1]
@@ -199,6 +200,21 @@ def _first_step(s0, v0, cands, dt, t, v_max):
 
 
 @numba.njit(cache=True)
+def _go_plan(s1, v1, held, tail, a_max, v_max):
+    """The go plans (C, T): the held positions ``held`` (C, n) at the first n check times, then
+    full acceleration from (s1, v1) (:func:`frs_position` over the times ``tail`` after the first
+    step, as the numpy code it replaced)."""
+    n_c, n_t, n_first = s1.shape[0], tail.shape[0], held.shape[1]
+    out = np.empty((n_c, n_t))
+    for c in range(n_c):
+        for j in range(n_first):
+            out[c, j] = held[c, j]
+        for j in range(n_first, n_t):
+            out[c, j] = frs_position(s1[c], v1[c], a_max, tail[j], v_max)
+    return out
+
+
+@numba.njit(cache=True)
 def _braking(s1, v1, tail, b, dt, v_max, room, has_room):
     """BireachPlusPlanner._braking's arithmetic, the numpy code it replaced in its order: the
     continuous stop (frs_position), the stepped stop's extra distance once stopped and
@@ -217,14 +233,29 @@ def _braking(s1, v1, tail, b, dt, v_max, room, has_room):
     return out
 
 
+@numba.njit(cache=True)
+def _closest(cands, mask, target):
+    """The candidate of ``mask`` closest to ``target``, the first of equals (as np.argmin of
+    np.abs(cands[mask] - target)); ``mask`` has at least one candidate."""
+    best, pick = np.inf, np.nan
+    for c in range(cands.shape[0]):
+        if mask[c]:
+            d = abs(cands[c] - target)
+            if d < best or pick != pick:
+                best, pick = d, cands[c]
+    return pick
+
+
 def warm_up() -> None:
     """Load (or, the first time on a machine, compile) the compiled loops with the argument
     types the planner passes."""
     t = np.arange(0.0, 1.0, 0.25)
     t.setflags(write=False)  # as the planner's check times
-    s1, v1, _, tail = _first_step(0.0, 1.0, np.zeros(2), 0.1, t, 10.0)
+    s1, v1, held, tail = _first_step(0.0, 1.0, np.zeros(2), 0.1, t, 10.0)
+    _go_plan(s1, v1, held, tail, 2.0, 10.0)
     for has_room in (False, True):
         _braking(s1, v1, tail, 3.0, 0.1, 10.0, 0.05 if has_room else 0.0, has_room)
+    _closest(np.zeros(2), np.ones(2, dtype=bool), 0.5)
 
 
 class Plans(NamedTuple):
@@ -332,8 +363,7 @@ class BireachPlusPlanner(Planner):
         ec, pc = self.config.ego, self.config.bireach_plus
         s1, v1, held, tail = self._first_step(s0, v0, cands, dt)
         n_first = held.shape[1]
-        go = frs_position_at(s1[:, None], v1[:, None], ec.accel_max_mps2, tail[None, :],
-                             ec.speed_max_mps)
+        go = _go_plan(s1, v1, held, tail, float(ec.accel_max_mps2), float(ec.speed_max_mps))
         stop = self._braking(s1, v1, tail, pc.stop_decel_mps2, dt, _STOP_ROOM_M)
         ref = None
         if refuge_s is not None:
@@ -342,7 +372,6 @@ class BireachPlusPlanner(Planner):
                                        pc.stop_decel_mps2, ec.speed_max_mps)
             ref[ok] = pos[ok] + _STOP_BUFFER_M
             ref[:, :n_first] = held
-        go[:, :n_first] = held
         stop[:, :n_first] = held
         return Plans(go, stop, ref)
 
@@ -418,7 +447,7 @@ class BireachPlusPlanner(Planner):
             stop_agents = [self._agents(g, f, vs, False) for g, f, vs in zip(active, fronts, on,
                                                                                strict=True)]
         phantoms = [(g.zone.other, agents[index[id(g.zone)]].phantom_front_s) for g in hide]
-        return Threats(active, agents, [p for p in phantoms if np.isfinite(p[1])],
+        return Threats(active, agents, [p for p in phantoms if math.isfinite(p[1])],
                        leaders, followers, stop_agents)
 
     def _agents(self, g: Gate, front: float, on: list[tuple[float, float, float, bool, bool]],
@@ -446,7 +475,7 @@ class BireachPlusPlanner(Planner):
         # a hidden vehicle cannot pass a standing one on its lane: when nothing hides between it
         # and the zone, the hidden set is behind it, and moves only as that vehicle may (not at
         # all behind one that stays: it yields, or nothing says it may start)
-        if np.isfinite(front) and front + 0.5 * len_o <= s_b + 0.5 * len_b + _BARRIER_TOL_M:
+        if math.isfinite(front) and front + 0.5 * len_o <= s_b + 0.5 * len_b + _BARRIER_TOL_M:
             if starts:
                 ag.phantom_front_s = min(front, s_b - 0.5 * (len_b + len_o))
                 ag.phantom_start = (pc.start_accel_mps2, pc.hidden_speed_mps)
@@ -470,7 +499,7 @@ class BireachPlusPlanner(Planner):
         out = list(fronts)
         fresh = abs(t - obs.step_s - self._memory_t) < 1e-6
         for k, g in enumerate(active):
-            if not np.isfinite(out[k]):
+            if not math.isfinite(out[k]):
                 continue
             prev = self._memory.get(id(g))
             if prev is not None and fresh and prev[1] <= ids:
@@ -559,7 +588,7 @@ class BireachPlusPlanner(Planner):
         acceleration, from the verdicts; see the module docstring."""
 
         def closest(mask: np.ndarray, target: float) -> float:
-            return float(cands[mask][np.argmin(np.abs(cands[mask] - target))])
+            return float(_closest(cands, mask, float(target)))
 
         allowed = v.go | v.stop | v.refuge
         if not th.active and (not th.followers or allowed[cands == nominal].any()):
