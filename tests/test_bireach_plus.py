@@ -525,18 +525,26 @@ def test_first_step_go_and_braking_equal_their_array_formulation():
 def test_closest_candidate_is_numpys_first_of_equals():
     """The compiled pick of the candidate closest to a target among a mask, against the numpy
     expression it replaced: ties (a target halfway between two candidates, repeated candidates)
-    go to the first, as np.argmin's."""
+    go to the first, as np.argmin's, and so does a NaN (np.argmin's first NaN, ahead of any
+    smaller distance before it; an infinite candidate's distance is no NaN)."""
     from sumo_bireach.planners.bireach_plus import _closest
 
     rng = np.random.default_rng(3)
-    ties = 0
-    for _ in range(500):
+    ties = nans = 0
+    for case in range(500):
         cands = np.round(rng.uniform(-8.0, 2.5, int(rng.integers(1, 30))) * 4) / 4
+        if case % 10 == 0:  # a NaN or an infinite candidate somewhere
+            cands[int(rng.integers(cands.shape[0]))] = rng.choice([np.nan, np.inf, -np.inf])
         mask = rng.random(cands.shape[0]) < 0.6
         mask[int(rng.integers(cands.shape[0]))] = True
         target = float(np.round(rng.uniform(-9.0, 3.0) * 8) / 8)
         d = np.abs(cands[mask] - target)
         want = float(cands[mask][np.argmin(d)])
-        ties += np.unique(cands[mask][d == d.min()]).size > 1
-        assert _closest(cands, mask, target) == want
+        if np.isnan(d).any():
+            nans += int(np.argmin(d)) > 0  # the NaN wins over a finite distance before it
+        else:
+            ties += np.unique(cands[mask][d == d.min()]).size > 1
+        got = _closest(cands, mask, target)
+        assert got == want or (np.isnan(got) and np.isnan(want)), case
     assert ties > 20  # equidistant candidates of different values, where the order decides
+    assert nans > 3

@@ -236,14 +236,17 @@ def _braking(s1, v1, tail, b, dt, v_max, room, has_room):
 @numba.njit(cache=True)
 def _closest(cands, mask, target):
     """The candidate of ``mask`` closest to ``target``, the first of equals (as np.argmin of
-    np.abs(cands[mask] - target)); ``mask`` has at least one candidate."""
-    best, pick = np.inf, np.nan
+    np.abs(cands[mask] - target), where the first NaN distance wins); ``mask`` has at least one
+    candidate."""
+    best, pick = np.inf, -1
     for c in range(cands.shape[0]):
         if mask[c]:
             d = abs(cands[c] - target)
-            if d < best or pick != pick:
-                best, pick = d, cands[c]
-    return pick
+            if d != d:
+                return cands[c]
+            if pick < 0 or d < best:
+                best, pick = d, c
+    return cands[pick]
 
 
 def warm_up() -> None:
