@@ -32,7 +32,6 @@ from .shared.particles import (
     frs_position,
     frs_speed,
     np_maximum,
-    np_minimum,
 )
 
 # How far ahead (s) and how finely (s) the plans are checked against the others.
@@ -56,10 +55,16 @@ def plan_row(row, brake, s0, v0, a, t, dt, a_stop, v_max):
     s1 = frs_position(s0, v0, a, dt, v_max)
     v1 = frs_speed(v0, a, dt, v_max)
     for j in range(t.shape[0]):
-        if t[j] <= dt:  # held there
-            row[j] = frs_position(s0, v0, a, t[j], v_max)
-        else:
-            row[j] = frs_position(s1, v1, a_stop, np_maximum(t[j] - dt, 0.0), v_max)
+        row[j] = _braking_at(s0, v0, a, s1, v1, t[j], dt, a_stop, v_max)
+
+
+@numba.njit(inline="always")
+def _braking_at(s0, v0, a, s1, v1, tq, dt, a_stop, v_max):
+    """The position at time ``tq`` of candidate ``a`` held for one step ``dt`` (reaching
+    (s1, v1)) and then ``a_stop`` to a stop."""
+    if tq <= dt:  # held there
+        return frs_position(s0, v0, a, tq, v_max)
+    return frs_position(s1, v1, a_stop, np_maximum(tq - dt, 0.0), v_max)
 
 
 def warm_up() -> None:
@@ -216,10 +221,7 @@ def _candidate_behind(a, s0, v0, leaders, t, ego_length, margin, dt, a_min, v_ma
     v_hold = frs_speed(v0, a, dt, v_max)
     for q in range(t.shape[0]):
         tq = t[q]
-        if tq <= dt:
-            s_e = frs_position(s0, v0, a, np_minimum(tq, dt), v_max)
-        else:
-            s_e = frs_position(s_hold, v_hold, a_min, np_maximum(tq - dt, 0.0), v_max)
+        s_e = _braking_at(s0, v0, a, s_hold, v_hold, tq, dt, a_min, v_max)
         for m in range(leaders.shape[0]):
             gap = leaders[m, 0] + leaders[m, 1] * tq - s_e \
                 - 0.5 * (ego_length + leaders[m, 2]) - margin

@@ -85,8 +85,6 @@ PLANNER_PARTS: tuple[tuple[str, str], ...] = (
     ("lane visibility", "sumo_bireach.planners.shared.lane_visibility:paths_visible"),
     ("leading edges", "sumo_bireach.planners.shared.lane_visibility:leading_edges_within"),
     ("plan check", "sumo_bireach.planners.shared.gates:plans_clear"),
-    ("leader check", "sumo_bireach.planners.leading_edge:leader_safe"),
-    ("admissible, rest", "sumo_bireach.planners.leading_edge:admissible"),
     ("admissible search", "sumo_bireach.planners.leading_edge:first_admissible"),
     ("gate threats", "sumo_bireach.planners.bireach_plus:BireachPlusPlanner._threats"),
     ("plans", "sumo_bireach.planners.bireach_plus:BireachPlusPlanner._comfort_plans"),
@@ -97,7 +95,6 @@ PLANNER_PARTS: tuple[tuple[str, str], ...] = (
     ("closed-form FRS", "sumo_bireach.planners.occluded_particles:_initial_states"),
     ("phantoms", "sumo_bireach.planners.occluded_particles:sample_phantoms"),
     ("phantoms", "sumo_bireach.planners.occluded_particles:phantoms_on"),
-    ("count overlaps", "sumo_bireach.planners.occluded_particles:count_overlaps"),
     ("count overlaps", "sumo_bireach.planners.occluded_particles:add_overlaps"),
     # the oracle
     ("s-t search", "sumo_bireach.planners.shared.st_search:plan_from"),
