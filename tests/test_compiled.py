@@ -36,8 +36,8 @@ COMPILED = {
     # (prepare_clear and row_clear are compiled into _clear and leading_edge's _admissible)
     "sumo_bireach.planners.shared.gates": ("_clear",),
     "sumo_bireach.planners.shared.lane_visibility": ("_window_edges",),
-    # (plan_row, _candidate_clear and _candidate_behind are compiled into the three that use
-    # them)
+    # (plan_row, _braking_at, _candidate_clear and _candidate_behind are compiled into the
+    # three that use them)
     "sumo_bireach.planners.leading_edge": ("_admissible", "_leader_safe", "_insert_ascending",
                                            "_first_admissible"),
     "sumo_bireach.planners.bireach_plus": ("_first_step", "_braking", "_go_plan",
